@@ -17,7 +17,7 @@ import subprocess
 import sys
 
 
-def worker(n: int, scheme: str, repeats: int) -> dict:
+def worker(n: int, scheme: str, repeats: int, leaf_size: int | None) -> dict:
     import resource
     import time
 
@@ -30,7 +30,7 @@ def worker(n: int, scheme: str, repeats: int) -> dict:
     rng = np.random.default_rng(42)
     x = cubic_lattice([n] * 3, [0, 0, 0], [1, 1, 1], jitter=0.5, rng=rng) % 1.0
     gas = make_gas(x, rng.normal(0, 0.1, x.shape), 1.0 / len(x), rng.uniform(0.9, 1.1, len(x)))
-    solver = HydroSolver(HydroConfig(scheme=scheme, dim=3, periodic=True, box_size=1.0))
+    solver = HydroSolver(HydroConfig(scheme=scheme, dim=3, periodic=True, box_size=1.0, leaf_size=leaf_size))
     rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     solver.compute(gas)  # warm-up: compile (or load cache) and converge h
     times = []
@@ -45,6 +45,7 @@ def worker(n: int, scheme: str, repeats: int) -> dict:
         "scheme": scheme,
         "threads": int(os.environ.get("NUMBA_NUM_THREADS", "0")),
         "particles": len(gas),
+        "leaf_size": solver.config.leaf_size,
         "median_s": median,
         "updates_per_s": len(gas) / median,
         "peak_rss_increase_bytes_per_particle": (rss_after - rss_before) / len(gas),
@@ -58,23 +59,26 @@ def main() -> None:
     parser.add_argument("--n", type=int, default=64, help="particles per dimension (default 64)")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--threads", default="1,2")
+    parser.add_argument("--leaf-size", type=int, default=None, help="tree leaf size (default: the solver's)")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
-        print(json.dumps(worker(args.n, args.worker, args.repeats)))
+        print(json.dumps(worker(args.n, args.worker, args.repeats, args.leaf_size)))
         return
     rows = []
     for scheme in ("ssph", "disph"):
         for threads in args.threads.split(","):
             env = dict(os.environ, NUMBA_NUM_THREADS=threads)
-            out = subprocess.run([sys.executable, __file__, "--worker", scheme, "--n", str(args.n),
-                                  "--repeats", str(args.repeats)], env=env, capture_output=True, text=True, check=True)
+            command = [sys.executable, __file__, "--worker", scheme, "--n", str(args.n), "--repeats", str(args.repeats)]
+            if args.leaf_size is not None:
+                command += ["--leaf-size", str(args.leaf_size)]
+            out = subprocess.run(command, env=env, capture_output=True, text=True, check=True)
             rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
-    print(f"| scheme | threads | N | median step [s] | particle-updates/s | peak RSS growth [B/particle] | "
+    print(f"| scheme | threads | N | leaf size | median step [s] | particle-updates/s | peak RSS growth [B/particle] | "
           f"peak RSS total [B/particle] | mean neighbours |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['scheme']} | {r['threads']} | {r['particles']} | {r['median_s']:.3f} | {r['updates_per_s']:.3g} | "
+        print(f"| {r['scheme']} | {r['threads']} | {r['particles']} | {r['leaf_size']} | {r['median_s']:.3f} | {r['updates_per_s']:.3g} | "
               f"{r['peak_rss_increase_bytes_per_particle']:.0f} | {r['peak_rss_bytes_per_particle']:.0f} | "
               f"{r['mean_neighbours']:.1f} |")
 

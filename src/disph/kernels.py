@@ -94,15 +94,16 @@ def _norm(kid, dim):
 @nb.njit(inline="always", cache=True)
 def kernel_w(kid, dim, q):
     """C_D w_D(q); zero for q >= 1."""
-    if q >= 1.0:
-        return 0.0
-    om = 1.0 - q
     if kid == WENDLAND_C4:
+        om = max(1.0 - q, 0.0)  # branch-free: the polynomial vanishes with om beyond the support
         if dim == 1:
             om2 = om * om
             return 1.5 * om2 * om2 * om * (1.0 + 5.0 * q + 8.0 * q * q)
         om3 = om * om * om
         return _norm(kid, dim) * om3 * om3 * (1.0 + 6.0 * q + (35.0 / 3.0) * q * q)
+    if q >= 1.0:
+        return 0.0
+    om = 1.0 - q
     if q < 0.5:
         return _norm(kid, dim) * (1.0 - 6.0 * q * q + 6.0 * q * q * q)
     return _norm(kid, dim) * 2.0 * om * om * om
@@ -111,18 +112,40 @@ def kernel_w(kid, dim, q):
 @nb.njit(inline="always", cache=True)
 def kernel_dw(kid, dim, q):
     """C_D w_D'(q) (derivative with respect to q); zero for q >= 1, always <= 0."""
-    if q >= 1.0:
-        return 0.0
-    om = 1.0 - q
     if kid == WENDLAND_C4:
+        om = max(1.0 - q, 0.0)
         if dim == 1:
             om2 = om * om
             return -21.0 * q * om2 * om2 * (1.0 + 4.0 * q)
         om2 = om * om
         return _norm(kid, dim) * (-56.0 / 3.0) * q * om2 * om2 * om * (1.0 + 5.0 * q)
+    if q >= 1.0:
+        return 0.0
+    om = 1.0 - q
     if q < 0.5:
         return _norm(kid, dim) * (-12.0 * q + 18.0 * q * q)
     return _norm(kid, dim) * (-6.0) * om * om
+
+
+@nb.njit(inline="always", cache=True)
+def kernel_dw_over_q(kid, dim, q):
+    """C_D w_D'(q) / q, finite at q = 0; zero for q >= 1.
+
+    The pair loops need grad W = dx w'(q) / (q H^(D+2)); for the Wendland kernel this
+    factor is a polynomial, so no division by r is needed."""
+    if kid == WENDLAND_C4:
+        om = max(1.0 - q, 0.0)
+        if dim == 1:
+            om2 = om * om
+            return -21.0 * om2 * om2 * (1.0 + 4.0 * q)
+        om2 = om * om
+        return _norm(kid, dim) * (-56.0 / 3.0) * om2 * om2 * om * (1.0 + 5.0 * q)
+    if q >= 1.0:
+        return 0.0
+    if q < 0.5:
+        return _norm(kid, dim) * (-12.0 + 18.0 * q)
+    om = 1.0 - q
+    return _norm(kid, dim) * (-6.0) * om * om / q
 
 
 @nb.njit(inline="always", cache=True)

@@ -413,3 +413,26 @@ def fill_distances(dim, xi0, xi1, xi2, rel_x, rel_y, rel_z, m, r2_buf):
             d2 = xi2 - rel_z[k]
             r2 += d2 * d2
         r2_buf[k] = r2
+
+
+@nb.njit(inline="always", cache=True)
+def compact_within(r2_buf, m, h2, out):
+    """Write the k < m with r2_buf[k] < h2 to ``out``; returns their number.
+
+    Branch-free (the store always happens, the counter advances by the test), so the
+    CPU does not mispredict on the ~1 in 4 candidates that are neighbours."""
+    count = 0
+    for k in range(m):
+        out[count] = k
+        count += 1 if r2_buf[k] < h2 else 0
+    return count
+
+
+@nb.njit(inline="always", cache=True)
+def compact_within_either(r2_buf, h2_buf, m, h2, out):
+    """As :func:`compact_within` for r2 < max(h2, h2_buf[k]) (the force loop's pairs)."""
+    count = 0
+    for k in range(m):
+        out[count] = k
+        count += 1 if r2_buf[k] < max(h2, h2_buf[k]) else 0
+    return count

@@ -24,8 +24,15 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from ..kernels import kernel_dw, kernel_dwh, kernel_id, kernel_w
-from ..neighbours import NeighbourSettings, fill_distances, leaf_candidates, solve_smoothing_lengths
+from ..kernels import kernel_dw_over_q, kernel_id, kernel_w
+from ..neighbours import (
+    NeighbourSettings,
+    compact_within,
+    compact_within_either,
+    fill_distances,
+    leaf_candidates,
+    solve_smoothing_lengths,
+)
 from ..particles import ParticleSet, check_finite
 from ..tree import (
     build_octree,
@@ -83,6 +90,7 @@ def _make_density_loop(sid, kid, dim, periodic, use_balsara):
             if m < 0:
                 continue
             r2_buf = np.empty(m)
+            within = np.empty(m, dtype=np.int64)
             dx = np.zeros(3)  # components beyond dim stay zero
             for i in range(lo, hi):
                 if not active[i]:
@@ -107,11 +115,10 @@ def _make_density_loop(sid, kid, dim, periodic, use_balsara):
                 gx = 0.0
                 gy = 0.0
                 gz = 0.0
-                count = 0
-                for k in range(m):
+                count = compact_within(r2_buf, m, h2, within)
+                for t in range(count):
+                    k = within[t]
                     r2 = r2_buf[k]
-                    if r2 >= h2:
-                        continue
                     j = index[k]
                     dx[0] = xi0 - rel_x[k]
                     if dim > 1:
@@ -121,30 +128,31 @@ def _make_density_loop(sid, kid, dim, periodic, use_balsara):
                     r = math.sqrt(r2)
                     q = r * hinv
                     w = kernel_w(kid, dim, q)
-                    dwh = kernel_dwh(kid, dim, q)
+                    w_over_q = kernel_dw_over_q(kid, dim, q)
+                    dwh = dim * w + q * q * w_over_q  # = D w + q w'(q)
                     m_j = mass[j]
-                    count += 1
                     rho_i += m_j * w
                     n_i += w
                     drho += m_j * dwh
                     dn += dwh
                     a0, a1 = schemes.density_pair(sid, a0, a1, m_j, u[j], w, dwh)
-                    if r > 0.0:
-                        f = m_j * kernel_dw(kid, dim, q) / r
-                        vx = v[i, 0] - v[j, 0]
-                        vy = v[i, 1] - v[j, 1]
-                        vz = v[i, 2] - v[j, 2]
-                        dvx += f * (vx * dx[0] + vy * dx[1] + vz * dx[2])
-                        if dim > 1:
-                            cx += f * (vy * dx[2] - vz * dx[1])
-                            cy += f * (vz * dx[0] - vx * dx[2])
-                            cz += f * (vx * dx[1] - vy * dx[0])
-                        du = f * (u[j] - u[i])
-                        gx += du * dx[0]
-                        gy += du * dx[1]
-                        gz += du * dx[2]
+                    # grad W = dx w'(q)/(q H^(D+2)); the self pair has dx = 0 and adds nothing
+                    f = m_j * w_over_q
+                    vx = v[i, 0] - v[j, 0]
+                    vy = v[i, 1] - v[j, 1]
+                    vz = v[i, 2] - v[j, 2]
+                    dvx += f * (vx * dx[0] + vy * dx[1] + vz * dx[2])
+                    if dim > 1:
+                        cx += f * (vy * dx[2] - vz * dx[1])
+                        cy += f * (vz * dx[0] - vx * dx[2])
+                        cz += f * (vx * dx[1] - vy * dx[0])
+                    du = f * (u[j] - u[i])
+                    gx += du * dx[0]
+                    gy += du * dx[1]
+                    gz += du * dx[2]
                 hd = hinv ** dim
                 hd1 = hd * hinv
+                hd2 = hd1 * hinv
                 rho_i *= hd
                 n_i *= hd
                 drho_dh = -drho * hd1  # physics.md §2: d rho/dH = -(1/H^(D+1)) sum m_j [D w + q w']
@@ -159,10 +167,10 @@ def _make_density_loop(sid, kid, dim, periodic, use_balsara):
                 density_scheme[i] = dens_i
                 force_state[i, 0] = s0
                 force_state[i, 1] = s1
-                div_v[i] = -dvx * hd1 / rho_i
-                curl = math.sqrt(cx * cx + cy * cy + cz * cz) * hd1 / rho_i
+                div_v[i] = -dvx * hd2 / rho_i
+                curl = math.sqrt(cx * cx + cy * cy + cz * cz) * hd2 / rho_i
                 curl_v[i] = curl
-                gnorm = math.sqrt(gx * gx + gy * gy + gz * gz) * hd1 / rho_i
+                gnorm = math.sqrt(gx * gx + gy * gy + gz * gz) * hd2 / rho_i
                 grad_u[i] = gnorm
                 c_i = sound_speed(gamma, u[i])
                 soundspeed[i] = c_i
@@ -191,8 +199,14 @@ def _make_force_loop(sid, kid, dim, periodic, use_conductivity):
                 continue
             r2_buf = np.empty(m)
             h2_buf = np.empty(m)
+            hinv_buf = np.empty(m)
+            hpow_buf = np.empty(m)
+            within = np.empty(m, dtype=np.int64)
             for k in range(m):
-                h2_buf[k] = h[index[k]] * h[index[k]]
+                h_k = h[index[k]]
+                h2_buf[k] = h_k * h_k
+                hinv_buf[k] = 1.0 / h_k
+                hpow_buf[k] = hinv_buf[k] ** (dim + 2)
             dx = np.zeros(3)  # components beyond dim stay zero
             for i in range(lo, hi):
                 if not active[i]:
@@ -200,7 +214,7 @@ def _make_force_loop(sid, kid, dim, periodic, use_conductivity):
                 h_i = h[i]
                 h2_i = h_i * h_i
                 hi_inv = 1.0 / h_i
-                hi_d1 = hi_inv ** (dim + 1)
+                hi_d2 = hi_inv ** (dim + 2)
                 s0_i = force_state[i, 0]
                 s1_i = force_state[i, 1]
                 c_i = soundspeed[i]
@@ -213,14 +227,13 @@ def _make_force_loop(sid, kid, dim, periodic, use_conductivity):
                 xi1 = x[i, 1] - centre[1]
                 xi2 = x[i, 2] - centre[2]
                 fill_distances(dim, xi0, xi1, xi2, rel_x, rel_y, rel_z, m, r2_buf)
-                for k in range(m):
+                count = compact_within_either(r2_buf, h2_buf, m, h2_i, within)
+                for t in range(count):
+                    k = within[t]
                     r2 = r2_buf[k]
-                    if r2 >= h2_i and r2 >= h2_buf[k]:
-                        continue
                     j = index[k]
                     if j == i or r2 == 0.0:
                         continue  # self or coincident: zero kernel gradient
-                    h_j = h[j]
                     dx[0] = xi0 - rel_x[k]
                     if dim > 1:
                         dx[1] = xi1 - rel_y[k]
@@ -228,10 +241,9 @@ def _make_force_loop(sid, kid, dim, periodic, use_conductivity):
                         dx[2] = xi2 - rel_z[k]
                     r = math.sqrt(r2)
                     rinv = 1.0 / r
-                    # grad_i W(H) = dx * g with g = dW/dr / r
-                    g_i = kernel_dw(kid, dim, r * hi_inv) * hi_d1 * rinv
-                    hj_inv = 1.0 / h_j
-                    g_j = kernel_dw(kid, dim, r * hj_inv) * hj_inv ** (dim + 1) * rinv
+                    # grad_i W(H) = dx * g with g = w'(q) / (q H^(D+2))
+                    g_i = kernel_dw_over_q(kid, dim, r * hi_inv) * hi_d2
+                    g_j = kernel_dw_over_q(kid, dim, r * hinv_buf[k]) * hpow_buf[k]
                     m_j = mass[j]
                     coef_a, coef_b = schemes.force_pair(
                         sid, s0_i, s1_i, force_state[j, 0], force_state[j, 1], mass[i], m_j, u[i], u[j], gamma
@@ -283,6 +295,10 @@ class HydroConfig:
     ``scheme``: ``"ssph"`` or ``"disph"``; ``kernel``: ``"wendland_c4"`` or
     ``"cubic_spline"``; ``dim``: 1, 2 or 3; ``gamma``: adiabatic index;
     ``periodic``/``box_size``: periodic box lengths (per dimension) or an open box.
+    ``leaf_size``: most particles per tree leaf, the unit of the neighbour loops
+    (default 16/32/64 in 1/2/3D: larger leaves share one candidate list among more
+    particles, smaller ones scan fewer candidates; 64 is the fastest measured in 3D,
+    see BENCHMARKS.md).
     """
 
     scheme: str = "disph"
@@ -294,7 +310,7 @@ class HydroConfig:
     neighbours: NeighbourSettings | None = None
     viscosity: ViscosityParams = field(default_factory=ViscosityParams)
     conductivity: ConductivityParams = field(default_factory=ConductivityParams)
-    leaf_size: int = 16
+    leaf_size: int | None = None
 
     def __post_init__(self):
         schemes.scheme_id(self.scheme)
@@ -303,6 +319,10 @@ class HydroConfig:
             raise ValueError(f"dim must be 1, 2 or 3, got {self.dim}")
         if not (np.isfinite(self.gamma) and self.gamma > 1.0):
             raise ValueError(f"gamma must be > 1, got {self.gamma}")
+        if self.leaf_size is None:
+            object.__setattr__(self, "leaf_size", {1: 16, 2: 32, 3: 64}[self.dim])
+        if int(self.leaf_size) < 1:
+            raise ValueError(f"leaf_size must be >= 1, got {self.leaf_size}")
         if self.neighbours is None:
             object.__setattr__(self, "neighbours",
                                NeighbourSettings.for_dimension(self.dim, kernel=self.kernel))

@@ -48,10 +48,9 @@ class ViscosityParams:
 @nb.njit(inline="always", cache=True)
 def viscosity_pair(w_ij, c_i, c_j, rho_i, rho_j, alpha_i, alpha_j, balsara_i, balsara_j, beta):
     """Pi_ij of physics.md §4.1 (>= 0; zero for receding pairs).  ``w_ij = v_ij . r_ij / r_ij``."""
-    if w_ij >= 0.0:
-        return 0.0
-    v_sig = c_i + c_j - beta * w_ij
-    return -0.25 * (alpha_i + alpha_j) * v_sig * w_ij / (0.5 * (rho_i + rho_j)) * 0.5 * (balsara_i + balsara_j)
+    w = min(w_ij, 0.0)  # branch-free: approaching pairs only (about half, so a branch mispredicts)
+    v_sig = c_i + c_j - beta * w
+    return -0.25 * (alpha_i + alpha_j) * v_sig * w / (0.5 * (rho_i + rho_j)) * 0.5 * (balsara_i + balsara_j)
 
 
 @nb.njit(inline="always", cache=True)

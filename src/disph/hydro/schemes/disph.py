@@ -34,10 +34,10 @@ def density_finish(a0, a1, rho, number_density, drho_dh, dn_dh, mass_i, u_i, h, 
 
 @nb.njit(inline="always", cache=True)
 def force_pair(s0_i, s1_i, s0_j, s1_j, mass_i, mass_j, u_i, u_j, gamma):
-    f_ij = 1.0 - s1_i / (mass_j * u_j)
-    f_ji = 1.0 - s1_j / (mass_i * u_i)
-    common = (gamma - 1.0) * u_i * u_j
-    return common * f_ij / s0_i, common * f_ji / s0_j
+    # (gamma-1) u_i u_j f_ij / q_i with f_ij = 1 - F_i/(m_j u_j), written with one division each
+    a_ij = (gamma - 1.0) * u_i * (mass_j * u_j - s1_i) / (mass_j * s0_i)
+    b_ij = (gamma - 1.0) * u_j * (mass_i * u_i - s1_j) / (mass_i * s0_j)
+    return a_ij, b_ij
 
 
 @nb.njit(inline="always", cache=True)
