@@ -496,6 +496,11 @@ def _min_neighbour_bin_loop(dim, periodic, flag, leaves, offsets, nodes, node_st
         if m < 0:
             continue
         r2_buf = np.empty(m)
+        h2_buf = np.empty(m)
+        bin_buf = np.empty(m, dtype=np.int64)
+        for k in range(m):
+            h2_buf[k] = h[index[k]] * h[index[k]]
+            bin_buf[k] = time_bin[index[k]]
         for i in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
             if not flag[i]:
                 continue
@@ -503,10 +508,9 @@ def _min_neighbour_bin_loop(dim, periodic, flag, leaves, offsets, nodes, node_st
             h2_i = h[i] * h[i]
             fill_distances(dim, x[i, 0] - centre[0], x[i, 1] - centre[1], x[i, 2] - centre[2], rel_x, rel_y, rel_z,
                            m, r2_buf)
-            for k in range(m):
-                j = index[k]
-                if (r2_buf[k] < h2_i or r2_buf[k] < h[j] * h[j]) and time_bin[j] < best:
-                    best = time_bin[j]
+            for k in range(m):  # branch-free minimum over the pairs r < max(H_i, H_j)
+                candidate = bin_buf[k] if r2_buf[k] < max(h2_i, h2_buf[k]) else best
+                best = min(best, candidate)
             out[i] = best
 
 
