@@ -1,5 +1,5 @@
 """Evrard (1988) collapse with self-gravity, block steps and the limiter (physics.md §11.6),
-at a CI size: N ~ 2,000 particles to t = 1.5 (past the kinetic and thermal peaks)."""
+at a CI size: N ~ 2,000 particles to t = 3 (collapse, bounce and the settled core)."""
 
 import numpy as np
 import pytest
@@ -10,7 +10,7 @@ from disph.hydro.engine import HydroConfig
 from disph.ics.problems import evrard_collapse
 from disph.simulation import Simulation, TimeSettings
 
-T_END = 1.5
+T_END = 3.0
 
 
 @pytest.fixture(scope="module")
@@ -27,9 +27,13 @@ def evrard_run():
 
 def test_energy_conserved_with_block_steps(evrard_run):
     total = evrard_run[:, 1:].sum(axis=1)
-    # Measured 5.1e-4 at t = 1.5 (global steps: 8e-5).  Without drifting the density and
-    # pressure of inactive neighbours between their evaluations the same run lost 1 %.
-    assert abs(total[-1] - total[0]) / abs(total[0]) < 3e-3
+    error = np.abs(total - total[0]) / abs(total[0])
+    # Measured: 2.6e-4 at t = 3, largest excursion 1.7e-3 at t = 1.3 (the bounce; sampled
+    # every 0.05, where all particles are synchronised).  The paper's 61,432-particle runs
+    # lose 0.19-0.22 %; without drifting the density and pressure of inactive neighbours
+    # between their evaluations this run lost 1 % by t = 1.5.  Bound: 3x the excursion.
+    assert error[-1] < 5e-3
+    assert error.max() < 5e-3
 
 
 def test_energy_curves_follow_the_1d_reference(evrard_run):

@@ -11,18 +11,24 @@ from disph.simulation import Simulation
 
 def run_square(scheme, resolution=32, t_end=1.0):
     problem = hydrostatic_square(resolution, t_end=t_end)
+    x0 = problem.gas.positions
+    inner0 = np.isin(problem.gas.ids, problem.extra["inner_ids"])
+    corner_ids = problem.gas.ids[inner0 & (np.abs(x0[:, 0] - 0.5) > 0.2) & (np.abs(x0[:, 1] - 0.5) > 0.2)]
+    assert corner_ids.size == 36
     config = HydroConfig(scheme=scheme, dim=2, gamma=problem.gamma, periodic=True, box_size=problem.box_size)
     sim = Simulation(problem.gas, config)
     sim.run(problem.t_end)
     gas = sim.gas
     x = gas.positions
-    inner = np.isin(gas.ids, problem.extra["inner_ids"])
     chebyshev = np.maximum(np.abs(x[:, 0] - 0.5), np.abs(x[:, 1] - 0.5))
     near_contact = np.abs(chebyshev - 0.25) < 0.1
     pressure_scatter = np.std(gas.pressure[near_contact]) / problem.extra["pressure"]
-    # inner particles left in the four 0.05 x 0.05 corners of the square (36 at t = 0)
-    corners = inner & (np.abs(x[:, 0] - 0.5) > 0.2) & (np.abs(x[:, 1] - 0.5) > 0.2)
-    return pressure_scatter, int(corners.sum())
+    # The 36 inner particles that start in the four 0.05 x 0.05 corners of the square (3 x 3
+    # each, at |x - 0.5|, |y - 0.5| = 0.211, 0.227, 0.242): how many still lie outside the
+    # inscribed square of half-width 0.19, i.e. have moved inward by less than 1.3 spacings.
+    corner = np.isin(gas.ids, corner_ids)
+    inward = np.minimum(np.abs(x[corner, 0] - 0.5), np.abs(x[corner, 1] - 0.5))
+    return pressure_scatter, int((inward > 0.19).sum())
 
 
 @pytest.fixture(scope="module")

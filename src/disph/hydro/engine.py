@@ -56,15 +56,18 @@ def _predict_inactive(sid, dim, gamma, active, time, div_v, density_time, densit
                       density, h, state, pressure, density_scheme, soundspeed):
     """Drift the hydro state of inactive particles to ``time`` (physics.md §7.1): rho and H
     follow div v (d ln rho/dt = -div v, H ~ rho^(-1/D)), the scheme state follows rho and
-    the predicted u."""
+    the predicted u.  Active particles get only the predicted H, as the first guess of the
+    smoothing-length solve (most then need no iteration, e.g. in a Hubble flow)."""
     for i in nb.prange(active.size):
-        if active[i]:
-            continue
+        if h_ref[i] <= 0.0:
+            continue  # never evaluated: nothing to drift from
         x = -div_v[i] * (time - density_time[i])
         x = min(max(x, -0.7), 0.7)  # at most a factor 2 between density evaluations
         ratio = math.exp(x)
-        density[i] = density_ref[i] * ratio
         h[i] = h_ref[i] * ratio ** (-1.0 / dim)
+        if active[i]:
+            continue
+        density[i] = density_ref[i] * ratio
         energy_ratio = u[i] / u_ref[i]
         s0, s1, p, rho_s = schemes.predict_state(sid, state_ref[i, 0], state_ref[i, 1], density[i], u[i], ratio,
                                                  energy_ratio, gamma)
@@ -439,7 +442,7 @@ class HydroSolver:
         if active is None:
             active = np.ones(len(gas), dtype=np.bool_)
         h = gas.smoothing_length
-        if time is not None and not active.all():
+        if time is not None:
             _predict_inactive(self._sid, cfg.dim, cfg.gamma, active, float(time), gas.div_v, gas.density_time,
                               gas.density_reference, gas.smoothing_length_reference, gas.force_state_reference,
                               gas.internal_energy_reference, gas.internal_energy, gas.density, h, gas.force_state,
