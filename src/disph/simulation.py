@@ -180,14 +180,13 @@ class Simulation:
             # physics.md §7.4: (a) no active particle more than limiter_bins above a neighbour;
             # (b) inactive neighbours far above an active particle are woken now.
             limit = self.timestep.limiter_bins
-            nb_min = self.solver.min_neighbour_bin(gas, gas.time_bin, gas_mask)
-            gas.time_bin[gas_mask] = np.minimum(gas.time_bin[gas_mask], nb_min[gas_mask] + limit)
-            lowest_active = int(gas.time_bin[gas_mask].min()) if gas_mask.any() else MAX_BIN
-            candidates = (~gas_mask & (gas.time_bin > lowest_active + limit)) & self.solver.near_active(gas)
+            limited = self.solver.limited_bins(gas, gas.time_bin, limit, gas_mask)
+            gas.time_bin[gas_mask] = limited[gas_mask]
+            candidates = self.solver.wake_candidates(gas, gas.time_bin, limit) & ~gas_mask
             if candidates.any():
-                nb_min = self.solver.min_neighbour_bin(gas, gas.time_bin, candidates)
-                woken = candidates & (gas.time_bin > nb_min + limit)
-                gas.time_bin[woken] = aligned_bin(nb_min[woken] + limit, ti_now)
+                limited = self.solver.limited_bins(gas, gas.time_bin, limit, candidates)
+                woken = candidates & (limited < gas.time_bin)
+                gas.time_bin[woken] = aligned_bin(limited[woken], ti_now)
                 self.wakeups += int(woken.sum())
         return woken
 

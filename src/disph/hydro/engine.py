@@ -40,7 +40,6 @@ from ..tree import (
     interaction_lists,
     leaf_hmax,
     leaves_with,
-    particles_in_listed_leaves,
     update_node_hmax,
 )
 from . import schemes
@@ -410,20 +409,24 @@ class HydroSolver:
         nsph = VOLUME_UNIT_SPHERE[self.config.dim - 1] * gas.smoothing_length ** self.config.dim * self._number_density
         return np.abs(nsph - settings.target) <= settings.tolerance
 
-    def min_neighbour_bin(self, gas: ParticleSet, time_bin: np.ndarray, flag: np.ndarray | None = None) -> np.ndarray:
-        """Smallest ``time_bin`` among each flagged particle's neighbours (r < max(H_i, H_j)), itself included.
+    def limited_bins(self, gas: ParticleSet, time_bin: np.ndarray, limit: int,
+                     flag: np.ndarray | None = None) -> np.ndarray:
+        """``min(time_bin_i, limit + min_j time_bin_j)`` over each flagged particle's neighbours j
+        (r < max(H_i, H_j)); unflagged particles keep ``time_bin``.
 
-        For the time-step limiter (physics.md §7.4).  Valid right after :meth:`compute`,
-        before particles move (it reuses that call's tree and interaction lists).
+        The time-step limiter (physics.md §7.4): no particle's step may exceed 2^limit times a
+        neighbour's.  Valid right after :meth:`compute`, before particles move (it reuses that
+        call's tree and interaction lists).
         """
-        return _neighbour_min_bin(self, gas, time_bin, flag)
+        return _limited_bins(self, gas, time_bin, int(limit), flag)
 
-    def near_active(self, gas: ParticleSet) -> np.ndarray:
-        """Particles in leaves that may hold neighbours of the last :meth:`compute`'s active particles."""
+    def wake_candidates(self, gas: ParticleSet, time_bin: np.ndarray, limit: int) -> np.ndarray:
+        """Inactive particles that may neighbour an active particle of the last :meth:`compute`
+        more than ``limit`` bins below their own (a superset of those the limiter must wake)."""
         tree, offsets, nodes, active = self._last_lists
-        mask = leaves_with(tree.order, tree.leaves, tree.node_start, tree.node_count, active)
-        return particles_in_listed_leaves(tree.leaves, offsets, nodes, tree.node_start, tree.node_count, tree.order,
-                                          mask, len(gas))
+        return _wake_candidates(tree.leaves, offsets, nodes, tree.node_start, tree.node_count, active,
+                                np.ascontiguousarray(time_bin, dtype=np.int64), int(limit),
+                                tree.node_start.size)
 
     def compute(self, gas: ParticleSet, active: np.ndarray | None = None, validate: bool = True,
                 time: float | None = None) -> None:
@@ -488,11 +491,61 @@ class HydroSolver:
             )
 
 
+_NO_BIN = 1 << 30
+
+
+@nb.njit(cache=True)
+def _leaf_min_bins(leaves, node_start, node_count, time_bin, num_nodes):
+    """Smallest time bin in each leaf, indexed by node (other nodes: _NO_BIN)."""
+    out = np.full(num_nodes, _NO_BIN, dtype=np.int64)
+    for li in range(leaves.size):
+        node = leaves[li]
+        best = _NO_BIN
+        for k in range(node_start[node], node_start[node] + node_count[node]):
+            best = min(best, time_bin[k])
+        out[node] = best
+    return out
+
+
+@nb.njit(cache=True)
+def _wake_candidates(leaves, offsets, nodes, node_start, node_count, active, time_bin, limit, num_nodes):
+    # smallest active bin that can reach each leaf, through the active leaves' interaction lists
+    reach_min = np.full(num_nodes, _NO_BIN, dtype=np.int64)
+    for li in range(leaves.size):
+        leaf = leaves[li]
+        best = _NO_BIN
+        for k in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
+            if active[k]:
+                best = min(best, time_bin[k])
+        if best == _NO_BIN:
+            continue
+        for c in range(offsets[li], offsets[li + 1]):
+            reach_min[nodes[c]] = min(reach_min[nodes[c]], best)
+    flag = np.zeros(active.size, dtype=np.bool_)
+    for li in range(leaves.size):
+        leaf = leaves[li]
+        if reach_min[leaf] == _NO_BIN:
+            continue
+        for k in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
+            flag[k] = (not active[k]) and time_bin[k] > reach_min[leaf] + limit
+    return flag
+
+
 @nb.njit(cache=True, parallel=True)
-def _min_neighbour_bin_loop(dim, periodic, flag, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max,
-                            x, h, box_size, time_bin, out):
+def _limited_bins_loop(dim, periodic, flag, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max,
+                       x, h, box_size, time_bin, leaf_min_bin, limit, out):
     for li in nb.prange(leaves.size):
         leaf = leaves[li]
+        # Skip leaves that no candidate leaf can limit (the common case).
+        reach = _NO_BIN
+        for c in range(offsets[li], offsets[li + 1]):
+            reach = min(reach, leaf_min_bin[nodes[c]])
+        needed = False
+        for i in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
+            if flag[i] and time_bin[i] > reach + limit:
+                needed = True
+        if not needed:
+            continue
         m, centre, rel_x, rel_y, rel_z, index = leaf_candidates(
             dim, periodic, box_size, x, h, flag, leaf, li, offsets, nodes, node_start, node_count, bbox_min,
             bbox_max, True)
@@ -505,7 +558,7 @@ def _min_neighbour_bin_loop(dim, periodic, flag, leaves, offsets, nodes, node_st
             h2_buf[k] = h[index[k]] * h[index[k]]
             bin_buf[k] = time_bin[index[k]]
         for i in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
-            if not flag[i]:
+            if not flag[i] or time_bin[i] <= reach + limit:
                 continue
             best = time_bin[i]
             h2_i = h[i] * h[i]
@@ -514,11 +567,11 @@ def _min_neighbour_bin_loop(dim, periodic, flag, leaves, offsets, nodes, node_st
             for k in range(m):  # branch-free minimum over the pairs r < max(H_i, H_j)
                 candidate = bin_buf[k] if r2_buf[k] < max(h2_i, h2_buf[k]) else best
                 best = min(best, candidate)
-            out[i] = best
+            out[i] = min(time_bin[i], best + limit)
 
 
-def _neighbour_min_bin(solver: "HydroSolver", gas: ParticleSet, time_bin: np.ndarray,
-                       flag: np.ndarray | None) -> np.ndarray:
+def _limited_bins(solver: "HydroSolver", gas: ParticleSet, time_bin: np.ndarray, limit: int,
+                  flag: np.ndarray | None) -> np.ndarray:
     cfg = solver.config
     tree, offsets, nodes, last_active = solver._last_lists
     h = gas.smoothing_length
@@ -527,8 +580,10 @@ def _neighbour_min_bin(solver: "HydroSolver", gas: ParticleSet, time_bin: np.nda
         search = leaf_hmax(tree.order, tree.leaves, tree.node_start, tree.node_count, h)
         mask = leaves_with(tree.order, tree.leaves, tree.node_start, tree.node_count, flags)
         offsets, nodes = interaction_lists(tree, search, symmetric=True, leaf_mask=mask)
-    out = np.asarray(time_bin, dtype=np.int64).copy()
-    _min_neighbour_bin_loop(cfg.dim, cfg.periodic, flags, tree.leaves, offsets, nodes, tree.node_start,
-                            tree.node_count, tree.node_bbox_min, tree.node_bbox_max, gas.positions, h,
-                            solver._box, np.ascontiguousarray(time_bin, dtype=np.int64), out)
+    bins = np.ascontiguousarray(time_bin, dtype=np.int64)
+    out = bins.copy()
+    leaf_min = _leaf_min_bins(tree.leaves, tree.node_start, tree.node_count, bins, tree.node_start.size)
+    _limited_bins_loop(cfg.dim, cfg.periodic, flags, tree.leaves, offsets, nodes, tree.node_start,
+                       tree.node_count, tree.node_bbox_min, tree.node_bbox_max, gas.positions, h,
+                       solver._box, bins, leaf_min, limit, out)
     return out
