@@ -197,6 +197,9 @@ def write_index(docs: Path) -> None:
     for entry in GALLERY:
         if (docs / f"{entry.slug}.md").exists():
             lines.append(f"- [{entry.title}]({entry.slug}.md)")
+    if (docs / "evrard.md").exists():  # written by hand from the Evrard example (too long for this script)
+        lines.append("- [Evrard collapse (3D, self-gravity)](evrard.md) — from "
+                     "`examples/Gravity/EvrardCollapse_3D/run.sh`, not the gallery script")
     (docs / "index.md").write_text("\n".join(lines) + "\n")
 
 

@@ -130,6 +130,13 @@ def main() -> None:
                             "kinetic_peak_time": reference_peaks["kinetic"][0],
                             "thermal_peak": reference_peaks["thermal"][1],
                             "thermal_peak_time": reference_peaks["thermal"][0]}
+    lines = [f"{'run':9s} {'steps':>6s} {'wall [s]':>9s} {'|dE/E|(3)':>10s} {'E_kin max':>10s}"]
+    for name, label, _colour, _style in found:
+        run = summary[name]
+        lines.append(f"{label:9s} {run['steps']:6d} {run['wall_seconds']:9.0f} {run['relative_energy_error']:10.2e} "
+                     f"{run['kinetic_peak']:10.3f}")
+    lines.append(f"{'1D ref.':9s} {'':6s} {'':9s} {'':10s} {reference_peaks['kinetic'][1]:10.3f}")
+    ax_blank.text(0.0, 0.9, "\n".join(lines), family="monospace", fontsize=9, va="top", transform=ax_blank.transAxes)
     ax_energy.set_xlabel("t")
     ax_energy.set_ylabel("energy")
     ax_energy.set_title("kinetic, thermal, potential, total")
