@@ -417,17 +417,3 @@ def leaves_with(order, leaves, start, count, flag):
                 out[li] = True
                 break
     return out
-
-
-@nb.njit(cache=True)
-def particles_in_listed_leaves(leaves, offsets, nodes, node_start, node_count, order, leaf_mask, n):
-    """Flag every particle of every leaf that appears in the interaction list of a masked leaf."""
-    flag = np.zeros(n, dtype=np.bool_)
-    for li in range(leaves.size):
-        if not leaf_mask[li]:
-            continue
-        for c in range(offsets[li], offsets[li + 1]):
-            node = nodes[c]
-            for k in range(node_start[node], node_start[node] + node_count[node]):
-                flag[order[k]] = True
-    return flag

@@ -495,14 +495,15 @@ _NO_BIN = 1 << 30
 
 
 @nb.njit(cache=True)
-def _leaf_min_bins(leaves, node_start, node_count, time_bin, num_nodes):
-    """Smallest time bin in each leaf, indexed by node (other nodes: _NO_BIN)."""
+def _leaf_min_bins(leaves, node_start, node_count, time_bin, mask, num_nodes):
+    """Smallest time bin of the masked particles in each leaf, indexed by node (_NO_BIN if none)."""
     out = np.full(num_nodes, _NO_BIN, dtype=np.int64)
     for li in range(leaves.size):
         node = leaves[li]
         best = _NO_BIN
         for k in range(node_start[node], node_start[node] + node_count[node]):
-            best = min(best, time_bin[k])
+            if mask[k]:
+                best = min(best, time_bin[k])
         out[node] = best
     return out
 
@@ -510,13 +511,10 @@ def _leaf_min_bins(leaves, node_start, node_count, time_bin, num_nodes):
 @nb.njit(cache=True)
 def _wake_candidates(leaves, offsets, nodes, node_start, node_count, active, time_bin, limit, num_nodes):
     # smallest active bin that can reach each leaf, through the active leaves' interaction lists
+    active_min = _leaf_min_bins(leaves, node_start, node_count, time_bin, active, num_nodes)
     reach_min = np.full(num_nodes, _NO_BIN, dtype=np.int64)
     for li in range(leaves.size):
-        leaf = leaves[li]
-        best = _NO_BIN
-        for k in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
-            if active[k]:
-                best = min(best, time_bin[k])
+        best = active_min[leaves[li]]
         if best == _NO_BIN:
             continue
         for c in range(offsets[li], offsets[li + 1]):
@@ -582,7 +580,8 @@ def _limited_bins(solver: "HydroSolver", gas: ParticleSet, time_bin: np.ndarray,
         offsets, nodes = interaction_lists(tree, search, symmetric=True, leaf_mask=mask)
     bins = np.ascontiguousarray(time_bin, dtype=np.int64)
     out = bins.copy()
-    leaf_min = _leaf_min_bins(tree.leaves, tree.node_start, tree.node_count, bins, tree.node_start.size)
+    leaf_min = _leaf_min_bins(tree.leaves, tree.node_start, tree.node_count, bins,
+                              np.ones(bins.size, dtype=np.bool_), tree.node_start.size)
     _limited_bins_loop(cfg.dim, cfg.periodic, flags, tree.leaves, offsets, nodes, tree.node_start,
                        tree.node_count, tree.node_bbox_min, tree.node_bbox_max, gas.positions, h,
                        solver._box, bins, leaf_min, limit, out)
