@@ -15,30 +15,29 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from . import __version__, cosmology, thermo
+from .constants import DEFAULT_H
 from .gravity.solver import TreeGravity
 from .hydro.conductivity import ConductivityParams
 from .hydro.engine import HydroConfig
 from .hydro.viscosity import ViscosityParams
-from .ics import cosmology
 from .ics.santa_barbara import make_santa_barbara_ics
 from .io.checkpoint import load_checkpoint, save_checkpoint
 from .io.snapshot import write_snapshot
 from .neighbours import NeighbourSettings
 from .particles import make_dark_matter, make_gas
 from .simulation import Simulation, TimeSettings
-from .units import ASTRO_UNITS
+from .units import ASTRO_UNITS, MYR_PER_TIME_UNIT
 
 PAPER_REDSHIFTS = (3.0, 2.0, 1.0, 0.75, 0.70, 0.63, 0.52, 0.5)
 """Epochs of the seed paper's figures; every ~130 Myr from z = 0.12 to 0 is added by default."""
 
 
-def default_output_redshifts(h: float = 0.5, late_spacing_myr: float = 130.0) -> list[float]:
+def default_output_redshifts(h: float = DEFAULT_H, late_spacing_myr: float = 130.0) -> list[float]:
     """The paper's epochs plus outputs every ``late_spacing_myr`` from z = 0.12 to z = 0."""
     t_from = float(cosmology.cosmic_time(0.12, h))
     t_to = float(cosmology.cosmic_time(0.0, h))
-    myr = 1e6 * 3.15576e7 / ASTRO_UNITS.time_cgs  # internal time units per Myr
-    late_times = np.arange(t_to, t_from - 1e-9, -late_spacing_myr * myr)[::-1]
+    late_times = np.arange(t_to, t_from - 1e-9, -late_spacing_myr / MYR_PER_TIME_UNIT)[::-1]
     late = [max(0.0, float(cosmology.redshift_of_time(t, h))) for t in late_times]
     return sorted(set(PAPER_REDSHIFTS) | {round(z, 6) for z in late} | {0.0}, reverse=True)
 
@@ -102,14 +101,12 @@ class SantaBarbaraConfig:
 
 def _gas_fields(sim: Simulation, h: float, redshift: float) -> dict:
     gas = sim.gas
-    temperature = ASTRO_UNITS.temperature_per_specific_energy(1.0, sim.hydro.gamma) * gas.mean_molecular_weight \
-        * gas.internal_energy
-    rho_mpc = gas.density * 1e9  # Msun/kpc^3 -> Msun/Mpc^3
+    temperature = thermo.temperature(gas.internal_energy, gas.mean_molecular_weight, sim.hydro.gamma)
     return {
         "positions": gas.positions, "velocities": gas.velocities, "masses": gas.masses, "ids": gas.ids,
         "smoothing_length": gas.smoothing_length, "internal_energy": gas.internal_energy, "density": gas.density,
         "density_scheme": gas.density_scheme, "pressure": gas.pressure, "temperature": temperature,
-        "entropy": np.log(temperature) - (2.0 / 3.0) * np.log(rho_mpc),  # seed Eq. 7
+        "entropy": thermo.entropy(temperature, gas.density),  # seed Eq. 7
         "alpha_visc": gas.alpha_visc, "time_bin": gas.time_bin, "mean_molecular_weight": gas.mean_molecular_weight,
         "potential": gas.potential, "softening": gas.softening,
     }
@@ -174,7 +171,7 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
     out = Path(config.output)
     out.mkdir(parents=True, exist_ok=True)
     checkpoint = out / "checkpoint.hdf5"
-    h = 0.5
+    h = DEFAULT_H
     if restart:
         sim, metadata = load_checkpoint(checkpoint)
         saved = metadata.get("config", {})

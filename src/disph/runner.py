@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from . import __version__, thermo
 from .config import RunParameters
 from .hydro.engine import HydroConfig
 from .ics.problems import PROBLEMS, Problem
@@ -44,7 +44,7 @@ def gas_snapshot_fields(sim: Simulation) -> dict:
         "alpha_visc": gas.alpha_visc,
         "mean_molecular_weight": gas.mean_molecular_weight,
         # dimensionless runs: "temperature" is (gamma - 1) mu u (k_B / m_p = 1 units, physics.md §11.8)
-        "temperature": (gamma - 1.0) * gas.mean_molecular_weight * gas.internal_energy,
+        "temperature": thermo.temperature(gas.internal_energy, gas.mean_molecular_weight, gamma, units=None),
         "potential": gas.potential,
         "time_bin": gas.time_bin,
     }

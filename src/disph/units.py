@@ -48,10 +48,6 @@ class UnitSystem:
         """G expressed in this unit system."""
         return c.GRAVITATIONAL_CONSTANT_CGS * self.mass_cgs * self.time_cgs**2 / self.length_cgs**3
 
-    def temperature_per_specific_energy(self, mean_molecular_weight: float, gamma: float = 5.0 / 3.0) -> float:
-        """Factor k such that T[K] = k * u[internal] (physics.md §8.6)."""
-        return (gamma - 1.0) * mean_molecular_weight * c.PROTON_MASS_CGS * self.specific_energy_cgs / c.BOLTZMANN_CGS
-
 
 ASTRO_UNITS = UnitSystem(
     length_cgs=c.KILOPARSEC_CGS,
@@ -60,6 +56,12 @@ ASTRO_UNITS = UnitSystem(
     name="kpc, Msun, km/s",
 )
 """Internal units of cosmological runs."""
+
+GYR_PER_TIME_UNIT = ASTRO_UNITS.time_cgs / c.GIGAYEAR_CGS
+"""Gyr in one time unit kpc/(km/s) of :data:`ASTRO_UNITS` (0.9778)."""
+
+MYR_PER_TIME_UNIT = ASTRO_UNITS.time_cgs / c.MEGAYEAR_CGS
+"""Myr in one time unit kpc/(km/s) of :data:`ASTRO_UNITS` (977.8)."""
 
 DIMENSIONLESS_UNITS = UnitSystem(length_cgs=1.0, mass_cgs=1.0, velocity_cgs=1.0, name="dimensionless")
 """Unit system of idealised test problems (G is set by the problem)."""

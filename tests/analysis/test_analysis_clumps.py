@@ -15,7 +15,8 @@ from disph.analysis import (
 )
 from disph.analysis.sph import gas_density
 from disph.analysis.synthetic import G, make_snapshot, random_directions, sample_plummer
-from disph.analysis.thermo import KPC3_PER_MPC3, temperature
+from disph.constants import KPC3_PER_MPC3
+from disph.thermo import temperature
 
 M_DM, M_GAS = 9.0e9, 1.0e9
 BACKGROUND_RADIUS = 600.0

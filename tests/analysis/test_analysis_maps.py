@@ -8,7 +8,7 @@ import pytest
 from disph.analysis import AnalysisWarning, make_maps
 from disph.analysis.maps import projected_kernel_table
 from disph.analysis.synthetic import make_snapshot
-from disph.analysis.thermo import temperature
+from disph.thermo import temperature
 
 SPACING = 20.0  # kpc
 PARTICLE_MASS = 8.0e6  # Msun -> rho = 1e3 Msun/kpc^3

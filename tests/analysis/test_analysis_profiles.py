@@ -10,7 +10,8 @@ from scipy.integrate import quad
 from disph.analysis import AnalysisWarning, entropy_core, entropy_distribution, radial_profiles
 from disph.analysis.sph import gather_density
 from disph.analysis.synthetic import make_snapshot, nfw_enclosed_mass, random_directions, sample_radii
-from disph.analysis.thermo import KPC3_PER_MPC3, temperature
+from disph.constants import KPC3_PER_MPC3
+from disph.thermo import temperature
 
 
 def test_gather_density_on_a_lattice_is_exact_and_holds_128_neighbours():

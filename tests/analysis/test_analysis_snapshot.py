@@ -8,7 +8,9 @@ from analysis_testdata import write_swift_snapshot
 
 from disph.analysis import AnalysisWarning, SnapshotData, find_cluster, find_snapshots, load_snapshot
 from disph.analysis.snapshot import GasParticles, ParticleSpecies
-from disph.analysis.thermo import GYR_PER_TIME_UNIT, background_density, eds_age, entropy, temperature
+from disph.cosmology import background_density, cosmic_time
+from disph.thermo import entropy, temperature
+from disph.units import GYR_PER_TIME_UNIT
 
 
 def _random_snapshot(rng, n=300, redshift=1.0, with_potential=True):
@@ -21,7 +23,7 @@ def _random_snapshot(rng, n=300, redshift=1.0, with_potential=True):
         positions=rng.normal(scale=500.0, size=(n, 3)), velocities=rng.normal(scale=300.0, size=(n, 3)),
         masses=np.full(n, 1e9), particle_ids=np.arange(n, 2 * n),
         potential=rng.uniform(-1e6, -1e5, n) if with_potential else None)
-    return SnapshotData(gas=gas, dm=dm, redshift=redshift, time=eds_age(redshift), label="x")
+    return SnapshotData(gas=gas, dm=dm, redshift=redshift, time=cosmic_time(redshift), label="x")
 
 
 def test_round_trip_converts_units_and_comoving_storage(tmp_path):
@@ -109,7 +111,7 @@ def test_temperature_entropy_and_background_numbers():
     # physics.md §8.5: rho_crit,0 = 69.38 Msun/kpc^3 for h = 0.5; t0 = 13.037 Gyr
     assert background_density(0.0) == pytest.approx(69.38, rel=1e-3)
     assert background_density(1.0) == pytest.approx(8 * 69.38, rel=1e-3)
-    assert eds_age(0.0) * GYR_PER_TIME_UNIT == pytest.approx(13.037, rel=1e-3)
+    assert cosmic_time(0.0) * GYR_PER_TIME_UNIT == pytest.approx(13.037, rel=1e-3)
 
 
 def test_reads_files_written_by_the_simulation_writer(tmp_path):

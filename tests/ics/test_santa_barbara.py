@@ -5,9 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from disph.ics import cosmology
+from disph import cosmology, thermo
 from disph.ics import santa_barbara as sb
-from disph.units import ASTRO_UNITS
 
 BOX = 64.0
 
@@ -144,7 +143,7 @@ def test_sphere_count_and_mass(ics32):
 def test_gas_and_dm_split_thermodynamics_and_metadata(ics32):
     np.testing.assert_array_equal(ics32.gas_positions, ics32.dm_positions)
     np.testing.assert_array_equal(ics32.gas_velocities, ics32.dm_velocities)
-    temperature = ics32.gas_internal_energy * ASTRO_UNITS.temperature_per_specific_energy(0.59)
+    temperature = thermo.temperature(ics32.gas_internal_energy, 0.59)
     np.testing.assert_allclose(temperature, 100.0, rtol=1e-14)
     np.testing.assert_array_equal(ics32.gas_mean_molecular_weight, 0.59)
     all_ids = np.concatenate([ics32.gas_ids, ics32.dm_ids])

@@ -10,9 +10,8 @@ import h5py
 import numpy as np
 import pytest
 
-from disph.ics import cosmology
+from disph import cosmology, thermo
 from disph.io import gadget
-from disph.units import ASTRO_UNITS
 
 H = 0.5
 REDSHIFT = 63.0
@@ -212,7 +211,7 @@ def test_ics_from_gadget_binary_converts_units_and_splits(tmp_path):
     np.testing.assert_allclose(ics.gas_masses / ics.dm_masses, 0.1 / 0.9, rtol=1e-14)
     np.testing.assert_array_equal(ics.gas_positions, ics.dm_positions)
     np.testing.assert_allclose(
-        ics.gas_internal_energy * ASTRO_UNITS.temperature_per_specific_energy(0.59), 100.0, rtol=1e-14
+        thermo.temperature(ics.gas_internal_energy, 0.59), 100.0, rtol=1e-14
     )
     assert np.unique(np.concatenate([ics.gas_ids, ics.dm_ids])).size == 2 * ics.n_dm
     assert math.isclose(ics.time, float(cosmology.cosmic_time(REDSHIFT, H)), rel_tol=1e-15)

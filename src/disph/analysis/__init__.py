@@ -5,6 +5,8 @@ Works on plain arrays (:class:`SnapshotData`) read from SWIFT-layout snapshots w
 kpc, Msun, km/s; entropy s = ln(T[K] / rho[Msun Mpc^-3]^(2/3)) (seed Eq. 7).
 """
 
+from ..cosmology import background_density
+from ..thermo import entropy, temperature
 from .clumps import (
                      ClumpCatalogue,
                      ClumpTrack,
@@ -22,7 +24,6 @@ from .profiles import EntropyCore, EntropyDistribution, Profiles, entropy_core, 
 from .reference import REFERENCE_VALUES
 from .report import analyze_runs
 from .snapshot import GasParticles, ParticleSpecies, SnapshotData, find_snapshots, load_snapshot
-from .thermo import background_density, entropy, temperature
 
 __all__ = [
     "REFERENCE_VALUES",

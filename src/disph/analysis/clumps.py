@@ -39,8 +39,7 @@ import numpy as np
 
 from .halo import warn
 from .potential import DEFAULT_SOFTENING_DM, DEFAULT_SOFTENING_GAS, potential_from_sources, softening_squared, unbind
-from .sph import DEFAULT_NEIGHBOURS, gather_density, query_workers, species_tree
-from .thermo import gas_entropy
+from .sph import DEFAULT_NEIGHBOURS, gas_entropy, gather_density, query_workers, species_tree
 
 DEFAULT_MIN_PARTICLES = 64
 DEFAULT_LINK_NEIGHBOURS = 32

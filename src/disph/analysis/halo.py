@@ -13,7 +13,7 @@ import numpy as np
 
 from .potential import DEFAULT_SOFTENING_DM, DEFAULT_SOFTENING_GAS, lowest_energy_particle, softening_squared
 from .sph import DEFAULT_NEIGHBOURS, gas_density
-from .thermo import background_density
+from ..cosmology import background_density
 
 
 class AnalysisWarning(UserWarning):

@@ -31,8 +31,7 @@ import numpy as np
 
 from ..kernels import kernel_norm
 from .halo import warn
-from .sph import DEFAULT_NEIGHBOURS, gas_support, gather_density, species_tree
-from .thermo import gas_entropy, gas_temperature
+from .sph import DEFAULT_NEIGHBOURS, gas_entropy, gas_support, gas_temperature, gather_density, species_tree
 
 QUANTITIES = ("density", "temperature", "entropy", "pressure")
 KINDS = ("slice", "projection")

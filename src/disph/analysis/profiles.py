@@ -13,8 +13,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .halo import warn
-from .sph import gas_density
-from .thermo import gas_entropy, gas_temperature
+from .sph import gas_density, gas_entropy, gas_temperature
 
 DEFAULT_RADIAL_BINS = np.logspace(1.0, 4.0, 16)
 """15 logarithmic bins from 0.01 to 10 Mpc, in kpc (seed Appendix C footnote)."""

@@ -34,7 +34,9 @@ from .potential import DEFAULT_SOFTENING_DM, DEFAULT_SOFTENING_GAS
 from .profiles import entropy_core, entropy_distribution, radial_profiles
 from .reference import REFERENCE_VALUES
 from .snapshot import find_snapshots, load_snapshot
-from .thermo import GYR_PER_TIME_UNIT, eds_age, eds_redshift
+from ..constants import DEFAULT_H
+from ..cosmology import cosmic_time, redshift_of_time
+from ..units import GYR_PER_TIME_UNIT
 
 CLUMP_CHOICES = ("none", "last", "late", "all")
 LATE_REDSHIFT = 0.12
@@ -413,10 +415,10 @@ def _figure_profile_evolution(runs, output):
     return [_save(fig, output / "profile_evolution.png")]
 
 
-def _redshift_axis(axis, hubble_param=0.5):
+def _redshift_axis(axis, h=DEFAULT_H):
     secondary = axis.secondary_xaxis(
-        "top", functions=(lambda t: eds_redshift(np.maximum(t, 1e-3), hubble_param),
-                          lambda z: eds_age(np.maximum(z, -0.99), hubble_param) * GYR_PER_TIME_UNIT))
+        "top", functions=(lambda t: redshift_of_time(np.maximum(t, 1e-3) / GYR_PER_TIME_UNIT, h),
+                          lambda z: cosmic_time(np.maximum(z, -0.99), h) * GYR_PER_TIME_UNIT))
     secondary.set_xlabel("z (Einstein–de Sitter)")
 
 
@@ -437,7 +439,7 @@ def _figure_core_history(runs, output):
             plotted = True
         if not plotted:
             continue
-        t0 = eds_age(0.0) * GYR_PER_TIME_UNIT
+        t0 = cosmic_time(0.0) * GYR_PER_TIME_UNIT
         ax[0, 0].plot([t0], [ref], marker="*", color="0.4", ls="none", ms=9, label="seed DISPH, z = 0")
         ax[0, 0].set_xlabel("cosmic age [Gyr]")
         ax[0, 0].set_ylabel(ylabel)

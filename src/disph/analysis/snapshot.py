@@ -23,16 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..units import ASTRO_UNITS
-
-DEFAULT_MEAN_MOLECULAR_WEIGHT = 0.59
-"""Fully ionised primordial gas (physics.md §8.6)."""
+from ..constants import DEFAULT_H, DEFAULT_MEAN_MOLECULAR_WEIGHT
+from ..cosmology import cosmic_time
+from ..units import ASTRO_UNITS, GYR_PER_TIME_UNIT
 
 DEFAULT_KERNEL_GAMMA = 2.207940
 """H / h for the 3D Wendland C4 kernel, used when a file does not state it."""
 
-DEFAULT_HUBBLE_PARAM = 0.5
-"""h of the Santa Barbara cosmology (H0 = 50 km/s/Mpc)."""
+DEFAULT_HUBBLE_PARAM = DEFAULT_H
 
 _SNAPSHOT_NAME = re.compile(r"snapshot_(\d+)\.hdf5$")
 
@@ -113,7 +111,7 @@ class GasParticles(ParticleSpecies):
     internal_energy: (N,) specific internal energy u in (km/s)^2 (required);
     density: (N,) smoothed SSPH density in Msun/kpc^3 (optional; computed with
     128 neighbours when absent); smoothing_length: (N,) support radius H in kpc
-    (optional); mean_molecular_weight: scalar or (N,) (default 0.59).
+    (optional); mean_molecular_weight: scalar or (N,) (default :data:`disph.constants.DEFAULT_MEAN_MOLECULAR_WEIGHT`).
     """
 
     internal_energy: np.ndarray | None = None
@@ -191,9 +189,7 @@ class SnapshotData:
     @property
     def time_gyr(self) -> float:
         """Cosmic time in Gyr (Einstein–de Sitter age of the redshift if the file gives none)."""
-        from .thermo import GYR_PER_TIME_UNIT, eds_age
-
-        time = self.time if np.isfinite(self.time) else eds_age(self.redshift, self.hubble_param)
+        time = self.time if np.isfinite(self.time) else cosmic_time(self.redshift, self.hubble_param)
         return float(time * GYR_PER_TIME_UNIT)
 
     def species(self) -> list[ParticleSpecies]:

@@ -7,7 +7,8 @@ it is a source), so that exactly 128 sources lie inside: always within 128 ± 8
 and deterministic.  Neighbours come from :class:`scipy.spatial.cKDTree`; the
 kernel sums run in numba.
 
-Units: positions kpc, masses Msun, densities Msun/kpc^3.
+Units: positions kpc, masses Msun, densities Msun/kpc^3; temperatures K and the
+seed's entropy s (Eq. 7) from :mod:`disph.thermo`.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numba as nb
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .. import thermo
 from ..kernels import WENDLAND_C4, kernel_w
 
 DEFAULT_NEIGHBOURS = 128
@@ -154,3 +156,16 @@ def gas_support(snap, n_neighbours: int = DEFAULT_NEIGHBOURS) -> np.ndarray:
     if "gas_support" not in snap.cache:
         _compute_gas_density(snap, n_neighbours)
     return snap.cache["gas_support"]
+
+
+def gas_temperature(snap) -> np.ndarray:
+    """Temperature in K of every gas particle of ``snap`` (theory.md §8.6)."""
+    gas = snap.gas
+    return thermo.temperature(gas.internal_energy, gas.mean_molecular_weight, snap.gamma)
+
+
+def gas_entropy(snap) -> np.ndarray:
+    """Seed-Eq.-7 entropy of every gas particle, with the SSPH density (computed if absent)."""
+    if "gas_entropy" not in snap.cache:
+        snap.cache["gas_entropy"] = thermo.entropy(gas_temperature(snap), gas_density(snap))
+    return snap.cache["gas_entropy"]

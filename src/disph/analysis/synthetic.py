@@ -15,9 +15,11 @@ import math
 
 import numpy as np
 
+from ..constants import DEFAULT_H
+from ..cosmology import background_density
+from ..thermo import internal_energy_from_entropy
 from ..units import ASTRO_UNITS
 from .snapshot import GasParticles, ParticleSpecies, SnapshotData
-from .thermo import background_density
 
 G = ASTRO_UNITS.gravitational_constant
 
@@ -34,10 +36,10 @@ def nfw_mass_function(x):
     return np.log1p(x) - x / (1.0 + x)
 
 
-def nfw_r200(m200: float, redshift: float = 0.0, hubble_param: float = 0.5, omega_matter: float = 1.0,
+def nfw_r200(m200: float, redshift: float = 0.0, h: float = DEFAULT_H, omega_matter: float = 1.0,
              overdensity: float = 200.0) -> float:
     """R200 (kpc) of a halo of mass M200 (Msun): M200 = overdensity * rho_bg * 4/3 pi R200^3."""
-    rho = overdensity * background_density(redshift, hubble_param, omega_matter)
+    rho = overdensity * background_density(redshift, h, omega_matter)
     return (3.0 * m200 / (4.0 * math.pi * rho)) ** (1.0 / 3.0)
 
 
@@ -172,15 +174,13 @@ def synthetic_cluster(n_per_species: int = 64**3, seed: int = 2016, m200: float 
                internal_energy=np.ones(n))
     snap = make_snapshot(gas, dm, redshift=0.0, label="synthetic")
     from .sph import gas_density, gas_support
-    from .thermo import KPC3_PER_MPC3, temperature
 
     rho = gas_density(snap)  # computed from 128 neighbours (a real snapshot stores both)
     support = gas_support(snap)
     radius = np.sqrt((gas_pos**2).sum(axis=1))
     target_s = -4.0 + np.log1p((radius / 150.0) ** 1.1)
     target_s[gas_kind > 0] = -7.0  # cold clumps
-    t_per_u = float(temperature(1.0))
-    u = np.exp(target_s) * (rho * KPC3_PER_MPC3) ** (2.0 / 3.0) / t_per_u
+    u = internal_energy_from_entropy(target_s, rho)
     gas["internal_energy"] = u
     gas["density"] = rho if with_density else None
     gas["smoothing_length"] = support if with_density else None

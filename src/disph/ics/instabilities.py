@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .. import thermo
 from ..exact.kelvin_helmholtz import McNallyParameters, mcnally_profile
 from ..particles import make_gas
 from .lattice import cubic_lattice
@@ -86,7 +87,7 @@ def _problem(*args, **kwargs) -> Problem:
 
 def temperature(internal_energy: np.ndarray, mean_molecular_weight: np.ndarray, gamma: float) -> np.ndarray:
     """T = (gamma - 1) mu u in units with k_B / m_p = 1 (physics.md §11.8)."""
-    return (gamma - 1.0) * np.asarray(mean_molecular_weight) * np.asarray(internal_energy)
+    return thermo.temperature(internal_energy, mean_molecular_weight, gamma, units=None)
 
 
 def kh_mode_amplitude(positions: np.ndarray, velocities: np.ndarray, masses: np.ndarray, density: np.ndarray,

@@ -4,7 +4,7 @@ Pipeline (each step is a public function, so tests and the degraded 128^3 set ca
 
 1. :func:`gaussian_random_field` - a Gaussian random field of the linear z = 0 overdensity on a
    periodic N^3 lattice, box L = 64 Mpc comoving, SCDM spectrum P(k) = A k T_BBKS^2(k)
-   normalised to sigma_8 (:mod:`disph.ics.cosmology`).
+   normalised to sigma_8 (:mod:`disph.cosmology`).
 2. :func:`constrain_peak` - Hoffman & Ribak (1991) constraint so that the field smoothed with a
    Gaussian of radius R_G = 10 Mpc equals nu sigma_G at the box centre, where sigma_G is the rms of
    the *box's* modes (physics.md §8.1-8.2); optionally also zero gradient there (a true peak).
@@ -34,8 +34,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from disph.ics import cosmology
-from disph.units import ASTRO_UNITS
+from disph import cosmology, thermo
+from disph.constants import DEFAULT_H, DEFAULT_MEAN_MOLECULAR_WEIGHT
 
 GRID_SIZE_MIN = 16
 GRID_SIZE_MAX = 256
@@ -76,7 +76,7 @@ class InitialConditions:
     redshift: float
     time: float
     scale_factor: float
-    h: float = 0.5
+    h: float = DEFAULT_H
     Omega_m: float = 1.0
     Omega_b: float = 0.1
     seed: int | None = None
@@ -230,7 +230,7 @@ def gaussian_random_field(
     seed: int = 2016,
     sigma8: float = 0.9,
     gamma_shape: float = 0.5,
-    h: float = 0.5,
+    h: float = DEFAULT_H,
     spectral_index: float = 1.0,
 ) -> DensityField:
     """Unconstrained Gaussian realisation of the z = 0 linear overdensity (physics.md §8.2 step 1).
@@ -584,10 +584,10 @@ def ics_from_zeldovich_grid(
     z_start: float = 63.0,
     sphere_radius_mpc: float = 32.0,
     *,
-    h: float = 0.5,
+    h: float = DEFAULT_H,
     dm_fraction: float = 0.9,
     initial_temperature: float = 100.0,
-    mean_molecular_weight: float = 0.59,
+    mean_molecular_weight: float = DEFAULT_MEAN_MOLECULAR_WEIGHT,
     softening_dm: float | None = None,
     softening_gas: float | None = None,
     seed: int | None = None,
@@ -638,7 +638,7 @@ def ics_from_zeldovich_grid(
     del offset_in, peculiar
 
     particle_mass = float(cosmology.background_density(0.0, h)) * (KPC_PER_MPC * box) ** 3 / n**3
-    u = temperature / ASTRO_UNITS.temperature_per_specific_energy(mu)
+    u = float(thermo.internal_energy(temperature, mu))
     fields = split_into_gas_and_dm(
         positions,
         velocities,
@@ -693,12 +693,12 @@ def make_santa_barbara_ics(
     smoothing_radius_mpc: float = 10.0,
     zero_gradient: bool = False,
     initial_temperature: float = 100.0,
-    mean_molecular_weight: float = 0.59,
+    mean_molecular_weight: float = DEFAULT_MEAN_MOLECULAR_WEIGHT,
     softening_dm: float | None = None,
     softening_gas: float | None = None,
     dm_fraction: float = 0.9,
     *,
-    h: float = 0.5,
+    h: float = DEFAULT_H,
     spectral_index: float = 1.0,
     parent_grid_size: int | None = None,
     peak_overdensity_z0: float | None = None,

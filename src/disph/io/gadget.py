@@ -46,8 +46,8 @@ from dataclasses import dataclass, field
 import h5py
 import numpy as np
 
-from disph import constants
-from disph.ics import cosmology
+from disph import constants, cosmology, thermo
+from disph.constants import DEFAULT_H, DEFAULT_MEAN_MOLECULAR_WEIGHT
 from disph.ics.santa_barbara import (
     InitialConditions,
     cut_sphere,
@@ -55,7 +55,6 @@ from disph.ics.santa_barbara import (
     physical_from_comoving,
     split_into_gas_and_dm,
 )
-from disph.units import ASTRO_UNITS
 
 N_TYPES = 6
 
@@ -542,7 +541,7 @@ def read_gadget(path_or_prefix) -> GadgetSnapshot:
 def ics_from_gadget(
     source,
     *,
-    h: float = 0.5,
+    h: float = DEFAULT_H,
     length_unit_kpc_over_h: float | None = None,
     mass_unit_msun_over_h: float | None = None,
     velocity_unit_kms: float | None = None,
@@ -553,7 +552,7 @@ def ics_from_gadget(
     dm_fraction: float = 0.9,
     split_dm_into_gas: bool | None = None,
     initial_temperature: float = 100.0,
-    mean_molecular_weight: float = 0.59,
+    mean_molecular_weight: float = DEFAULT_MEAN_MOLECULAR_WEIGHT,
     softening_dm: float | None = None,
     softening_gas: float | None = None,
 ) -> InitialConditions:
@@ -650,7 +649,7 @@ def ics_from_gadget(
     eps_dm = eps_dm_default if softening_dm is None else float(softening_dm)
     eps_gas = eps_gas_default if softening_gas is None else float(softening_gas)
     mu = float(mean_molecular_weight)
-    u_default = float(initial_temperature) / ASTRO_UNITS.temperature_per_specific_energy(mu)
+    u_default = float(thermo.internal_energy(initial_temperature, mu))
 
     if gas is None and split_dm_into_gas is not False:
         if not 0.0 < dm_fraction < 1.0:

@@ -1,14 +1,16 @@
-"""EdS background and SCDM power spectrum against physics.md §8.1/§8.5 and astropy."""
+"""Background cosmology (EdS and flat LCDM) and the SCDM power spectrum against theory.md §8.1/§8.5 and astropy."""
 
 import math
 
 import numpy as np
+import pytest
 from astropy.cosmology import FlatLambdaCDM
 
-from disph.ics import cosmology
-from disph.units import ASTRO_UNITS
+from disph import cosmology
+from disph.constants import MEGAYEAR_CGS
+from disph.units import ASTRO_UNITS, GYR_PER_TIME_UNIT
 
-MYR_S = 3.15576e13
+MYR_S = MEGAYEAR_CGS
 
 
 def test_reference_numbers_of_physics_md():
@@ -59,3 +61,42 @@ def test_bbks_limits_and_shape_parameter():
     np.testing.assert_allclose(
         cosmology.bbks_transfer(k, 0.25, 0.5), cosmology.bbks_transfer(2 * k, 0.5, 0.5), rtol=1e-14
     )
+
+
+def test_flat_lcdm_background_agrees_with_astropy():
+    # Closed-form flat LCDM t(a), a(t) and H(a) against astropy's numerical integration (no radiation).
+    model = FlatLambdaCDM(H0=70.0, Om0=0.3, Tcmb0=0.0)
+    for z in (0.0, 0.5, 3.0, 63.0):
+        ours = float(cosmology.cosmic_time(z, 0.7, 0.3)) * GYR_PER_TIME_UNIT
+        assert math.isclose(ours, model.age(z).to_value("Gyr"), rel_tol=1e-6)
+        h_kms_mpc = float(cosmology.hubble(1.0 / (1.0 + z), 0.7, 0.3)) * 1000.0
+        assert math.isclose(h_kms_mpc, model.H(z).to_value("km/(s Mpc)"), rel_tol=1e-12)
+    z = np.array([0.0, 1.0, 10.0])
+    t = cosmology.cosmic_time(z, 0.7, 0.3)
+    np.testing.assert_allclose(cosmology.redshift_of_time(t, 0.7, 0.3), z, rtol=0, atol=1e-10)
+
+
+def test_growth_factor_eds_exact_and_lcdm_checks():
+    a = np.array([0.01, 0.1, 0.5, 1.0])
+    np.testing.assert_array_equal(cosmology.growth_factor(a), a)
+    np.testing.assert_array_equal(cosmology.growth_rate(a), 1.0)
+    d = cosmology.growth_factor(a, 0.3)
+    assert d[-1] == pytest.approx(1.0, rel=1e-14)
+    # Matter domination at early times: D grows like a, with D/a -> 1 / g(1) = 1.2837 for Omega_m = 0.3
+    # (Heath's integral, here evaluated at a = 1e-3 where Omega_L a^3 / Omega_m ~ 2e-9).
+    assert float(cosmology.growth_factor(1e-3, 0.3)) / 1e-3 == pytest.approx(1.2837, rel=2e-4)
+    # f = d ln D / d ln a against a centred difference of D, and f -> Omega_m(a)^0.55 within its 1 % accuracy
+    eps = 1e-4
+    for ai in (0.2, 0.5, 1.0):
+        numeric = math.log(float(cosmology.growth_factor(ai * (1 + eps), 0.3))
+                           / float(cosmology.growth_factor(ai * (1 - eps), 0.3))) / math.log((1 + eps) / (1 - eps))
+        assert float(cosmology.growth_rate(ai, 0.3)) == pytest.approx(numeric, rel=1e-7)
+        omega_m_a = 0.3 / (0.3 + 0.7 * ai**3)
+        assert float(cosmology.growth_rate(ai, 0.3)) == pytest.approx(omega_m_a**0.55, rel=1e-2)
+
+
+def test_bad_cosmological_parameters_are_named():
+    with pytest.raises(ValueError, match="omega_m"):
+        cosmology.hubble(1.0, 0.7, 1.5)
+    with pytest.raises(ValueError, match="h = "):
+        cosmology.cosmic_time(0.0, -0.5)
