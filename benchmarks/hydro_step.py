@@ -74,11 +74,12 @@ def main() -> None:
                 command += ["--leaf-size", str(args.leaf_size)]
             out = subprocess.run(command, env=env, capture_output=True, text=True, check=True)
             rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
-    print(f"| scheme | threads | N | leaf size | median step [s] | particle-updates/s | peak RSS growth [B/particle] | "
-          f"peak RSS total [B/particle] | mean neighbours |")
+    print("| scheme | threads | N | leaf size | median step [s] | particle-updates/s | peak RSS growth [B/particle] | "
+          "peak RSS total [B/particle] | mean neighbours |")
     print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['scheme']} | {r['threads']} | {r['particles']} | {r['leaf_size']} | {r['median_s']:.3f} | {r['updates_per_s']:.3g} | "
+        print(f"| {r['scheme']} | {r['threads']} | {r['particles']} | {r['leaf_size']} | {r['median_s']:.3f} | "
+              f"{r['updates_per_s']:.3g} | "
               f"{r['peak_rss_increase_bytes_per_particle']:.0f} | {r['peak_rss_bytes_per_particle']:.0f} | "
               f"{r['mean_neighbours']:.1f} |")
 

@@ -30,7 +30,8 @@ def run_sedov(limiter, resolution=20):
     sim.run(problem.t_end)
     energy = np.array([r.total_energy for r in sim.history])
     exact = sedov_shock_radius(problem.extra["energy"], problem.extra["density"], problem.t_end, problem.gamma, 3)
-    return {"energy_error": abs(energy[-1] - energy[0]) / energy[0], "radius_ratio": swept_radius(sim.gas, exact, problem.t_end, problem.gamma) / exact,
+    return {"energy_error": abs(energy[-1] - energy[0]) / energy[0],
+            "radius_ratio": swept_radius(sim.gas, exact, problem.t_end, problem.gamma) / exact,
             "wakeups": sim.wakeups, "steps": sim.step_count}
 
 

@@ -49,7 +49,9 @@ def _scanned_files():
     yield from sorted(ROOT.glob("*.md"))  # README, BENCHMARKS
     for folder in SCANNED:
         for path in sorted((ROOT / folder).rglob("*")):
-            if path.is_file() and path.suffix in SUFFIXES and path.resolve() not in (THEORY, THIS_FILE) and "__pycache__" not in path.parts:
+            if not path.is_file() or path.suffix not in SUFFIXES or "__pycache__" in path.parts:
+                continue
+            if path.resolve() not in (THEORY, THIS_FILE):
                 yield path
 
 

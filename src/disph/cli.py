@@ -45,7 +45,8 @@ def _build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"disph {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
-    run = sub.add_parser("run", help="run a built-in test problem", formatter_class=argparse.RawDescriptionHelpFormatter,
+    run = sub.add_parser("run", help="run a built-in test problem",
+                         formatter_class=argparse.RawDescriptionHelpFormatter,
                          description="Run a built-in problem and write snapshots: sod (3D Sod tube), square (2D "
                                      "hydrostatic square), pulse (3D adiabatic pulse), sedov (3D blast), evrard "
                                      "(adiabatic collapse with self-gravity), contact (1D mu-contact), "

@@ -163,7 +163,7 @@ def parameters_from_dict(data: dict, source: str = "parameters") -> RunParameter
     try:
         params.viscosity_params()
         params.conductivity_params()
-        NeighbourSettings(**{**params.neighbours})
+        NeighbourSettings(**params.neighbours)
     except (TypeError, ValueError) as err:
         raise ValueError(f"{source}: {err}") from None
     return params

@@ -10,7 +10,7 @@ import dataclasses
 import json
 import signal
 import time as _time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -216,7 +216,8 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
         from tqdm import tqdm
 
         z0 = float(cosmology.redshift_of_time(sim.time, h))
-        bar = tqdm(total=round(z0 - config.z_end, 4), unit="dz", bar_format="{l_bar}{bar}| {postfix} [{elapsed}<{remaining}]")
+        bar = tqdm(total=round(z0 - config.z_end, 4), unit="dz",
+                   bar_format="{l_bar}{bar}| {postfix} [{elapsed}<{remaining}]")
     last_checkpoint = _time.perf_counter()
     wall_start = _time.perf_counter()
 

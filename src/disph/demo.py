@@ -54,7 +54,8 @@ def run_demo(output: Path, resolution: int = 32) -> dict:
                         cmap="coolwarm")
         ax.set_title(f"{scheme.upper()} hydrostatic square, t = 1: pressure")
         ax.set_aspect("equal")
-        near = np.abs(np.maximum(np.abs(gas["positions"][:, 0] - 0.5), np.abs(gas["positions"][:, 1] - 0.5)) - 0.25) < 0.1
+        offset = np.abs(gas["positions"][:, :2] - 0.5)
+        near = np.abs(np.maximum(offset[:, 0], offset[:, 1]) - 0.25) < 0.1
         summary[scheme] = {
             "sod": json.loads((sod / "run.json").read_text())["summary"],
             "square": json.loads((square / "run.json").read_text())["summary"],

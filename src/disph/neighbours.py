@@ -59,7 +59,7 @@ class NeighbourSettings:
             raise ValueError(f"neighbour tolerance must be in [0, target), got {self.tolerance}")
 
     @classmethod
-    def for_dimension(cls, dim: int, **overrides) -> "NeighbourSettings":
+    def for_dimension(cls, dim: int, **overrides) -> NeighbourSettings:
         target, tolerance = DEFAULT_NEIGHBOURS[dim]
         values = {"target": target, "tolerance": tolerance}
         if dim < 3:
@@ -199,7 +199,7 @@ def _solve_pass(
                 hi = rmax
                 if h > rmax:
                     h = rmax
-                for it in range(max_iterations):
+                for _ in range(max_iterations):
                     nsph, dfdlnh, cnt = _nsph(kernel_id, dim, buf, m, h, volume_unit)
                     f = nsph - target
                     if abs(f) <= tolerance or (hi - lo) < 1e-12 * h:

@@ -79,7 +79,7 @@ class ParticleSet:
     arrays: dict = field(default_factory=dict)
 
     @classmethod
-    def empty(cls, n: int, schema: dict) -> "ParticleSet":
+    def empty(cls, n: int, schema: dict) -> ParticleSet:
         arrays = {name: np.zeros((n, *shape), dtype=dtype) for name, (shape, dtype) in schema.items()}
         return cls(schema=schema, arrays=arrays)
 
@@ -109,7 +109,7 @@ class ParticleSet:
         for name in self.arrays:
             self.arrays[name] = np.ascontiguousarray(self.arrays[name][permutation])
 
-    def copy(self) -> "ParticleSet":
+    def copy(self) -> ParticleSet:
         return ParticleSet(schema=self.schema, arrays={k: v.copy() for k, v in self.arrays.items()})
 
 

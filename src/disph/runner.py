@@ -90,7 +90,8 @@ def run_problem(params: RunParameters, progress: bool = True) -> Path:
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=t_end, unit="t", bar_format="{l_bar}{bar}| t={n:.4g}/{total:.4g} [{elapsed}<{remaining}] {postfix}")
+        bar = tqdm(total=t_end, unit="t",
+                   bar_format="{l_bar}{bar}| t={n:.4g}/{total:.4g} [{elapsed}<{remaining}] {postfix}")
 
     def on_step(s: Simulation) -> None:
         if bar is not None:

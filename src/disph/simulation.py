@@ -12,8 +12,9 @@ is synchronised at a segment's end, so outputs see corrected, not predicted, sta
 from __future__ import annotations
 
 import time as _time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -191,8 +192,8 @@ class Simulation:
         return woken
 
     # -- stepping -------------------------------------------------------------
-    def run(self, t_end: float, output_times=(), on_output: Callable[["Simulation", int], None] | None = None,
-            on_step: Callable[["Simulation"], None] | None = None, max_steps: int | None = None) -> bool:
+    def run(self, t_end: float, output_times=(), on_output: Callable[[Simulation, int], None] | None = None,
+            on_step: Callable[[Simulation], None] | None = None, max_steps: int | None = None) -> bool:
         """Advance to ``t_end``, calling ``on_output(sim, index)`` exactly at each of ``output_times``
         (numbered in time order; a restored run continues the numbering).  Returns False if
         ``max_steps`` stopped it first."""

@@ -70,4 +70,5 @@ def reference_hydro(x, v, m, u, h, alpha, scheme, dim, gamma, box=None, beta=3.0
         vu = np.sqrt(np.abs(P[:, None] - P[None, :]) / rbar)
         coef = cond_prefactor * aac[:, None] * aac[None, :] / (aac[:, None] + aac[None, :]) * vu / rbar
         dudt += (m[None, :] * coef * (u[:, None] - u[None, :]) * (rhat * gbar).sum(-1)).sum(1)
-    return dict(density=rho, pressure=P, div_v=divv, curl_v=curl, acc=acc, du_dt=dudt, alpha_cond=np.clip(h * gradu / (3 * np.abs(u)), 1e-5, alpha_cond_max))
+    alpha_cond = np.clip(h * gradu / (3 * np.abs(u)), 1e-5, alpha_cond_max)
+    return dict(density=rho, pressure=P, div_v=divv, curl_v=curl, acc=acc, du_dt=dudt, alpha_cond=alpha_cond)

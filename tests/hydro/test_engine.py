@@ -3,13 +3,12 @@
 import numba
 import numpy as np
 import pytest
+from reference import reference_hydro
 
 from disph.hydro.conductivity import ConductivityParams
 from disph.hydro.engine import HydroConfig, HydroSolver
 from disph.hydro.schemes import SCHEMES
 from disph.particles import make_gas
-
-from reference import reference_hydro
 
 SCHEME_NAMES = sorted(SCHEMES)
 
@@ -69,7 +68,8 @@ def test_disph_equals_ssph_for_uniform_u_and_equal_masses():
     b = compute(random_gas(1500, 3, rng, uniform_u=True), "disph", 3)
     assert np.array_equal(a.ids, b.ids)
     # physics.md §3.2 "strong unit test": identical to round-off.
-    np.testing.assert_allclose(b.acceleration_hydro, a.acceleration_hydro, rtol=0, atol=1e-11 * np.abs(a.acceleration_hydro).max())
+    np.testing.assert_allclose(b.acceleration_hydro, a.acceleration_hydro, rtol=0,
+                               atol=1e-11 * np.abs(a.acceleration_hydro).max())
     np.testing.assert_allclose(b.du_dt, a.du_dt, rtol=0, atol=1e-11 * np.abs(a.du_dt).max())
     np.testing.assert_allclose(b.pressure, a.pressure, rtol=1e-12)
 

@@ -100,7 +100,7 @@ def main() -> None:
         t_snap, prof = radial_profile(path)
         rho_ref, v_ref, p_ref = profile_ref.interpolate(prof[:, 0])
         inside = (prof[:, 0] > 0.01) & (prof[:, 0] < 0.8)
-        for ax, column, key in zip(axes[1], (1, 2, 3), ("density", "pressure", "radial velocity")):
+        for ax, column in zip(axes[1], (1, 2, 3)):
             ax.plot(prof[:, 0], prof[:, column], "o" if style == "-" else "s", ms=3, mfc="none", color=colour,
                     label=label)
         peak_k = int(np.argmax(kin))

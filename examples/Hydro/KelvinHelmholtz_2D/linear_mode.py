@@ -27,8 +27,8 @@ def linear_mode_amplitude(times, perturbation: float = 0.01, params: McNallyPara
                           wavenumber: float = 4.0 * np.pi, cells: int = 1000, courant: float = 0.2) -> np.ndarray:
     """M(t) at the (increasing, >= 0) ``times`` for the linearised McNally problem.
 
-    ``params``: the profile (default: McNally et al.); ``cells``: grid points in 0 <= y < 1 (1000 resolve L = 0.025 by 25 points; 2000 change
-    M by < 0.05 %).
+    ``params``: the profile (default: McNally et al.); ``cells``: grid points in 0 <= y < 1 (1000 resolve
+    L = 0.025 by 25 points; 2000 change M by < 0.05 %).
     """
     params = McNallyParameters() if params is None else params
     times = np.asarray(times, dtype=float)

@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..cosmology import background_density
 from .potential import DEFAULT_SOFTENING_DM, DEFAULT_SOFTENING_GAS, lowest_energy_particle, softening_squared
 from .sph import DEFAULT_NEIGHBOURS, gas_density
-from ..cosmology import background_density
 
 
 class AnalysisWarning(UserWarning):

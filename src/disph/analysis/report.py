@@ -20,6 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..constants import DEFAULT_H
+from ..cosmology import cosmic_time, redshift_of_time
+from ..units import GYR_PER_TIME_UNIT
 from .clumps import (
     clump_state,
     find_clumps,
@@ -34,9 +37,6 @@ from .potential import DEFAULT_SOFTENING_DM, DEFAULT_SOFTENING_GAS
 from .profiles import entropy_core, entropy_distribution, radial_profiles
 from .reference import REFERENCE_VALUES
 from .snapshot import find_snapshots, load_snapshot
-from ..constants import DEFAULT_H
-from ..cosmology import cosmic_time, redshift_of_time
-from ..units import GYR_PER_TIME_UNIT
 
 CLUMP_CHOICES = ("none", "last", "late", "all")
 LATE_REDSHIFT = 0.12

@@ -329,7 +329,8 @@ class HydroConfig:
             object.__setattr__(self, "neighbours",
                                NeighbourSettings.for_dimension(self.dim, kernel=self.kernel))
         box = tuple(float(b) for b in np.broadcast_to(np.asarray(self.box_size, dtype=float), (3,))) \
-            if np.ndim(self.box_size) == 0 else tuple(float(b) for b in self.box_size) + (0.0,) * (3 - len(self.box_size))
+            if np.ndim(self.box_size) == 0 \
+            else tuple(float(b) for b in self.box_size) + (0.0,) * (3 - len(self.box_size))
         object.__setattr__(self, "box_size", box)
         if self.periodic and any(b <= 0 for b in box[: self.dim]):
             raise ValueError(f"a periodic box needs positive box_size in {self.dim} dimensions, got {box}")
@@ -568,7 +569,7 @@ def _limited_bins_loop(dim, periodic, flag, leaves, offsets, nodes, node_start, 
             out[i] = min(time_bin[i], best + limit)
 
 
-def _limited_bins(solver: "HydroSolver", gas: ParticleSet, time_bin: np.ndarray, limit: int,
+def _limited_bins(solver: HydroSolver, gas: ParticleSet, time_bin: np.ndarray, limit: int,
                   flag: np.ndarray | None) -> np.ndarray:
     cfg = solver.config
     tree, offsets, nodes, last_active = solver._last_lists

@@ -128,7 +128,8 @@ def cold_cloud_mass(masses: np.ndarray, density: np.ndarray, temperature_values:
                     cloud_density: float, ambient_temperature: float, density_fraction: float = 0.64,
                     temperature_fraction: float = 0.9) -> float:
     """Mass with rho > 0.64 rho_cl and T < 0.9 T_amb (Agertz et al. 2007; physics.md §11.5)."""
-    cold = (density > density_fraction * cloud_density) & (temperature_values < temperature_fraction * ambient_temperature)
+    cold = (density > density_fraction * cloud_density) \
+        & (temperature_values < temperature_fraction * ambient_temperature)
     return float(np.sum(masses[cold]))
 
 

@@ -44,7 +44,8 @@ def sod_tube_3d(resolution: int = 32, gamma: float = 5.0 / 3.0, cross_section_ce
     n_cross_right = int(cross_section_cells)
     n_cross_left = int(round(n_cross_right * ratio))
     if abs(n_cross_right * ratio - n_cross_left) > 1e-8 or abs(resolution / ratio - round(resolution / ratio)) > 1e-8:
-        raise ValueError("the density ratio must be a perfect cube (e.g. 1/8) and resolution divisible by its cube root")
+        raise ValueError("the density ratio must be a perfect cube (e.g. 1/8) and resolution divisible by "
+                         "its cube root")
     width = n_cross_left * spacing_left
     left = cubic_lattice([resolution, n_cross_left, n_cross_left], [-1.0, 0, 0], [0.0, width, width])
     n_right_x = int(round(resolution / ratio))
