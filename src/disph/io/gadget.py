@@ -103,7 +103,7 @@ class GadgetSnapshot:
     ``particles[type]`` maps field names (positions, velocities, ids, masses, and for gas
     internal_energy, density, smoothing_length where present) to arrays.  ``header`` keys:
     num_part_total (list of 6+), mass_table, time, redshift, box_size, omega_m, omega_lambda,
-    hubble_param, num_files, flag_entropy_ics, format ("gadget1", "gadget2", "hdf5"),
+    h, num_files, flag_entropy_ics, format ("gadget1", "gadget2", "hdf5"),
     byte_order.  ``units`` (HDF5 with a /Units group only) has length_cgs, mass_cgs,
     velocity_cgs.
     """
@@ -205,7 +205,7 @@ def _parse_header(payload: bytes, path: str, byte_order: str) -> dict:
         "box_size": float(raw["BoxSize"]),
         "omega_m": float(raw["Omega0"]),
         "omega_lambda": float(raw["OmegaLambda"]),
-        "hubble_param": float(raw["HubbleParam"]),
+        "h": float(raw["HubbleParam"]),
         "num_files": max(int(raw["num_files"]), 1),
         "flag_entropy_ics": int(raw["flag_entropy_instead_u"]),
     }
@@ -465,7 +465,7 @@ def _read_hdf5_file(path: str) -> tuple[dict, dict, dict | None]:
             "box_size": float(box_values[0]),
             "omega_m": float(np.ravel(_attr(attrs, "Omega0", 0.0))[0]),
             "omega_lambda": float(np.ravel(_attr(attrs, "OmegaLambda", 0.0))[0]),
-            "hubble_param": float(np.ravel(_attr(attrs, "HubbleParam", 0.0))[0]),
+            "h": float(np.ravel(_attr(attrs, "HubbleParam", 0.0))[0]),
             "num_files": int(np.ravel(_attr(attrs, "NumFilesPerSnapshot", 1))[0]),
             "flag_entropy_ics": int(np.ravel(_attr(attrs, "Flag_Entropy_ICs", 0))[0]),
             "format": "hdf5",
@@ -575,8 +575,8 @@ def ics_from_gadget(
         raise ValueError(f"{name}: Flag_Entropy_ICs is set (gas carries entropy, not u); not supported")
     if not h > 0:
         raise ValueError(f"h must be > 0, got {h}")
-    if header.get("hubble_param", 0.0) > 0 and not math.isclose(header["hubble_param"], h, rel_tol=1e-6):
-        warnings.warn(f"{name}: header HubbleParam = {header['hubble_param']} but h = {h} is used", stacklevel=2)
+    if header.get("h", 0.0) > 0 and not math.isclose(header["h"], h, rel_tol=1e-6):
+        warnings.warn(f"{name}: header HubbleParam = {header['h']} but h = {h} is used", stacklevel=2)
     omega_m_file, omega_lambda_file = header.get("omega_m", 0.0), header.get("omega_lambda", 0.0)
     if (omega_m_file > 0 and not math.isclose(omega_m_file, 1.0, rel_tol=1e-3)) or abs(omega_lambda_file) > 1e-3:
         raise ValueError(
