@@ -9,15 +9,18 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from .maps import DEFAULT_PIXEL_SIZE
 from .potential import DEFAULT_SOFTENING_DM, DEFAULT_SOFTENING_GAS
 from .report import CLUMP_CHOICES, analyze_runs, print_table
+from .snapshot import find_snapshots, load_snapshot
 
 
 def add_analyze_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add the ``analyze`` options to ``parser`` (a sub-parser of the main CLI)."""
-    parser.add_argument("runs", nargs="+", metavar="RUN", help="run directories holding snapshot_*.hdf5 files")
+    parser.add_argument("runs", nargs="+", metavar="RUN",
+                        help="run directories holding snapshot_*.hdf5 files, or single snapshot files")
     parser.add_argument("-o", "--output", required=True, help="directory for the figures and summary files")
     parser.add_argument("--labels", nargs="+", default=None, help="one label per run (default: directory names)")
     parser.add_argument("--clumps", choices=CLUMP_CHOICES, default="last",
@@ -34,8 +37,34 @@ def add_analyze_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentP
     return parser
 
 
+def check_run_path(path: str) -> None:
+    """Raise ValueError naming ``path`` and why unless it is a run folder or a readable snapshot.
+
+    A run folder holds at least one ``snapshot_*.hdf5``; a file must load with
+    :func:`~disph.analysis.snapshot.load_snapshot` (it is then analysed as a run of one snapshot).
+    """
+    target = Path(path)
+    if not target.exists():
+        raise ValueError(f"{path}: no such file or folder")
+    if target.is_dir():
+        if not find_snapshots(target):
+            raise ValueError(f"{path}: not a run folder (it holds no snapshot_*.hdf5 files)")
+        return
+    try:
+        load_snapshot(target)
+    except Exception as err:  # noqa: BLE001 - any failure to read means "not a readable snapshot"
+        reason = str(err).replace(str(target), "").strip(" :") or type(err).__name__
+        raise ValueError(f"{path}: not a readable snapshot ({type(err).__name__}: {reason})") from None
+
+
 def run_analyze(args: argparse.Namespace) -> int:
-    """Run the report for parsed arguments; returns the exit status (0, or 1 if nothing could be analysed)."""
+    """Run the report for parsed arguments; returns the exit status (0, or 1 if nothing could be analysed).
+
+    Raises ValueError (the CLI's exit status 2) when a RUN path is neither a run folder nor
+    a readable snapshot file.
+    """
+    for path in args.runs:
+        check_run_path(path)
     summary = analyze_runs(
         args.runs, args.output, labels=args.labels, clumps=args.clumps, maps=not args.no_maps,
         pixel_size=args.pixel_size, softening_dm=args.softening_dm, softening_gas=args.softening_gas,
@@ -52,7 +81,12 @@ def main_analyze(argv: list[str] | None = None) -> int:
     """Entry point for ``disph analyze`` given the arguments after ``analyze``."""
     parser = add_analyze_arguments(argparse.ArgumentParser(
         prog="disph analyze", description="Santa Barbara cluster analysis and DISPH/SSPH comparison report"))
-    return run_analyze(parser.parse_args(argv))
+    args = parser.parse_args(argv)
+    try:
+        return run_analyze(args)
+    except ValueError as err:
+        print(f"disph analyze: error: {err}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

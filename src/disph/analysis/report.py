@@ -13,6 +13,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 import sys
 import time
 import warnings
@@ -121,6 +122,31 @@ def _unique_labels(run_dirs, labels):
     return out
 
 
+def warning_summary(runs: list[dict]) -> list[str]:
+    """One line per kind of analysis warning over all runs: how many snapshots gave it, and where.
+
+    Warnings that differ only in numbers, lists or quoted names (bins, counts, files) are one kind; the
+    first message of each kind is quoted.  Empty when nothing warned.
+    """
+    kinds: dict[str, dict] = {}
+    total = 0
+    for run in runs:
+        for record in run["snapshots"]:
+            total += 1
+            for message in record.get("warnings", []):
+                key = re.sub(r"'[^']*'|\[[^\]]*\]|[-+]?\d[\d.eE+-]*", "#", message)
+                kind = kinds.setdefault(key, {"example": message, "where": []})
+                kind["where"].append(f"{run['label']}/{record['file']}")
+    if not kinds:
+        return []
+    lines = [f"analysis warnings ({len(kinds)} kinds over {total} snapshots; per snapshot in summary.json):"]
+    for kind in kinds.values():
+        where = kind["where"]
+        shown = ", ".join(where[:3]) + (f", ... ({len(where) - 3} more)" if len(where) > 3 else "")
+        lines.append(f"  {len(where)} x {kind['example']}  [{shown}]")
+    return lines
+
+
 def analyze_runs(run_dirs, output_dir, labels=None, *, clumps: str = "last", maps: bool = True,
                  pixel_size: float = DEFAULT_PIXEL_SIZE, softening_dm: float = DEFAULT_SOFTENING_DM,
                  softening_gas: float = DEFAULT_SOFTENING_GAS, figures: bool = True, verbose: bool = True) -> dict:
@@ -153,7 +179,7 @@ def analyze_runs(run_dirs, output_dir, labels=None, *, clumps: str = "last", map
         run = {"label": label, "directory": str(run_dir), "snapshots": [], "clump_catalogues": [],
                "track_rows": [], "maps": None, "entropy_distribution": None, "final_clumps": None}
         runs.append(run)
-        paths = find_snapshots(run_dir) if run_dir.is_dir() else []
+        paths = find_snapshots(run_dir) if run_dir.is_dir() else [run_dir] if run_dir.is_file() else []
         if not paths:
             message = f"run {label!r}: no snapshot_*.hdf5 files in {run_dir}"
             summary["errors"].append(message)
@@ -173,8 +199,6 @@ def analyze_runs(run_dirs, output_dir, labels=None, *, clumps: str = "last", map
                                       do_clumps=k in with_clumps, do_maps=maps, pixel_size=pixel_size,
                                       softening_dm=softening_dm, softening_gas=softening_gas)
             record["warnings"] = sorted({str(w.message) for w in caught if issubclass(w.category, AnalysisWarning)})
-            for message in record["warnings"]:
-                log(f"    warning: {message}")
             run["snapshots"].append(record)
             log(f"  {path.name}: z = {record.get('redshift', math.nan):.3f}, R200 = "
                 f"{record.get('r200_kpc', math.nan):.1f} kpc, M200 = {record.get('m200_msun', math.nan):.3e}, "
@@ -190,6 +214,9 @@ def analyze_runs(run_dirs, output_dir, labels=None, *, clumps: str = "last", map
             "final_clumps": run["final_clumps"],
             "clump_track": None if not run["track_rows"] else _clean(track_from_rows(run["track_rows"]).__dict__),
         })
+    summary["warning_summary"] = warning_summary(summary["runs"])
+    for line in summary["warning_summary"]:
+        log(line)
     if figures:
         summary["figures"] = _safe_figures(runs, output, summary, log)
     summary["elapsed_s"] = time.time() - started
