@@ -32,3 +32,19 @@ def test_restart_is_bit_identical(tmp_path):
         assert np.array_equal(array, resumed.gas.arrays[name]), name
     assert [r.total_energy for r in resumed.history] == [r.total_energy for r in straight.history]
     assert resumed.wakeups == straight.wakeups
+
+
+def test_restart_from_a_synchronised_time_is_bit_identical(tmp_path):
+    """A checkpoint written between segments (at a snapshot) resumes with the limiter's lists rebuilt."""
+    straight, problem = make_sim()
+    straight.run(0.004, [0.002], max_steps=60)
+
+    first, _ = make_sim()
+    assert first.run(0.002, [0.002])
+    assert first.segment is None
+    resumed, _ = load_checkpoint(save_checkpoint(tmp_path / "checkpoint.hdf5", first))
+    resumed.run(0.004, [0.002], max_steps=60)
+
+    assert resumed.step_count == straight.step_count and resumed.time == straight.time
+    for name, array in straight.gas.arrays.items():
+        assert np.array_equal(array, resumed.gas.arrays[name]), name

@@ -194,13 +194,17 @@ def _santa_barbara_configs(args):
 
 
 def _cmd_santa_barbara(args) -> int:
-    from .cosmological_run import run_santa_barbara
+    from .cosmological_run import RunInterrupted, run_santa_barbara
 
     configs = _santa_barbara_configs(args)
     runs = []
     for config in configs:
         print(f"== {config.label}: 2 x {config.grid_size}^3 lattice, z = {config.z_start:g} -> {config.z_end:g}")
-        runs.append(run_santa_barbara(config, progress=not args.quiet, restart=args.restart))
+        try:
+            runs.append(run_santa_barbara(config, progress=not args.quiet, restart=args.restart))
+        except RunInterrupted as stop:
+            print(f"disph santa-barbara: {config.label}: {stop}", file=sys.stderr)
+            return stop.exit_status
     if not args.no_analysis:
         from .analysis.report import analyze_runs
 

@@ -57,7 +57,7 @@ class SantaBarbaraConfig:
     z = 63 they stay below the particle spacing; set it to ``z_start`` for softenings
     physical throughout); ``max_step_fraction``: largest
     step as a fraction of cosmic time (physics.md §7.2); ``checkpoint_minutes``: wall time
-    between checkpoints.
+    between checkpoints (besides the one written at every snapshot).
     """
 
     grid_size: int = 16
@@ -78,7 +78,7 @@ class SantaBarbaraConfig:
     neighbours: float = 128.0
     neighbour_tolerance: float = 8.0
     softening_physical_below_z: float = 3.0
-    checkpoint_minutes: float = 30.0
+    checkpoint_minutes: float = 10.0
     output: str = "santa_barbara"
 
     def __post_init__(self):
@@ -163,13 +163,34 @@ def build_simulation(config: SantaBarbaraConfig) -> Simulation:
     return sim
 
 
+def _write_text_atomically(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+class RunInterrupted(Exception):
+    """A run stopped by SIGINT or SIGTERM after writing its checkpoint.
+
+    ``exit_status`` is 128 + the signal number, the convention shells and batch systems read.
+    """
+
+    def __init__(self, signum: int, checkpoint: Path):
+        self.signum = int(signum)
+        self.checkpoint = Path(checkpoint)
+        self.exit_status = 128 + self.signum
+        name = signal.Signals(self.signum).name
+        super().__init__(f"stopped by {name}; checkpoint {self.checkpoint} written, continue with --restart")
+
+
 def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart: bool = False,
                       max_steps: int | None = None) -> Path:
     """Run (or continue, with ``restart``) one Santa Barbara simulation; returns its output folder.
 
-    Writes ``snapshot_NNNN.hdf5`` at the output redshifts, ``checkpoint.hdf5`` every
-    ``checkpoint_minutes`` and on SIGINT/SIGTERM, and ``run.json`` with the energy budget
-    and timings per step.
+    Writes ``snapshot_NNNN.hdf5`` at the output redshifts, ``checkpoint.hdf5`` (atomically)
+    after every snapshot, every ``checkpoint_minutes`` of wall time and on SIGINT/SIGTERM, and
+    ``run.json`` with the energy budget and timings per step.  A signal raises
+    :class:`RunInterrupted` once the checkpoint and run.json are written.
     """
     out = Path(config.output)
     out.mkdir(parents=True, exist_ok=True)
@@ -207,6 +228,7 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
                        parameters={k: str(v) for k, v in dataclasses.asdict(config).items()},
                        scheme_name=config.label)
         written.append(path)
+        write_checkpoint(s)
 
     stop = {"signal": None}
 
@@ -223,11 +245,15 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
     last_checkpoint = _time.perf_counter()
     wall_start = _time.perf_counter()
 
+    def write_checkpoint(s: Simulation) -> None:
+        nonlocal last_checkpoint
+        save_checkpoint(checkpoint, s, metadata)
+        last_checkpoint = _time.perf_counter()
+
     class Interrupted(Exception):
         pass
 
     def on_step(s: Simulation) -> None:
-        nonlocal last_checkpoint
         z = float(cosmology.redshift_of_time(s.time, h))
         if bar is not None:
             bar.n = round(bar.total - (z - config.z_end), 4)
@@ -235,8 +261,7 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
             bar.set_postfix_str(f"z={z:.3f} step {s.step_count} ({rate:.1f}/s)")
         due = _time.perf_counter() - last_checkpoint > 60.0 * config.checkpoint_minutes
         if due or stop["signal"] is not None:
-            save_checkpoint(checkpoint, s, metadata)
-            last_checkpoint = _time.perf_counter()
+            write_checkpoint(s)
         if stop["signal"] is not None:
             raise Interrupted
 
@@ -244,7 +269,6 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
         finished = sim.run(t_end, segment_times, on_output=on_output, on_step=on_step, max_steps=max_steps)
     except Interrupted:
         finished = False
-        print(f"stopped by signal {stop['signal']}; continue with --restart (checkpoint {checkpoint})")
     finally:
         for sig, old in previous.items():
             signal.signal(sig, old)
@@ -252,9 +276,11 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
             bar.close()
     save_checkpoint(checkpoint, sim, metadata)
     history = [dataclasses.asdict(r) for r in sim.history]
-    (out / "run.json").write_text(json.dumps({
+    _write_text_atomically(out / "run.json", json.dumps({
         "config": dataclasses.asdict(config), "finished": bool(finished), "steps": sim.step_count,
         "wall_seconds": sum(r["wall_seconds"] for r in history), "wakeups": sim.wakeups,
         "snapshots": sorted(str(p.name) for p in out.glob("snapshot_*.hdf5")), "history": history,
     }, indent=1))
+    if stop["signal"] is not None and not finished:
+        raise RunInterrupted(stop["signal"], checkpoint)
     return out

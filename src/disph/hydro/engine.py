@@ -428,6 +428,18 @@ class HydroSolver:
                                 np.ascontiguousarray(time_bin, dtype=np.int64), int(limit),
                                 tree.node_start.size)
 
+    def restore_lists(self, gas: ParticleSet) -> None:
+        """Rebuild the tree and interaction lists of a :meth:`compute` over every particle at the
+        current positions and supports, computing nothing else: a run restored from a checkpoint
+        at a synchronised time calls :meth:`limited_bins` before its first compute."""
+        cfg = self.config
+        tree = build_octree(gas.positions, cfg.dim, cfg.periodic, self._box[: cfg.dim], cfg.leaf_size)
+        gas.reorder(tree.order)
+        tree = identity_order(tree)
+        active = np.ones(len(gas), dtype=np.bool_)
+        offsets, nodes = self._lists(tree, gas.smoothing_length, active)
+        self._last_lists = (tree, offsets, nodes, active)
+
     def compute(self, gas: ParticleSet, active: np.ndarray | None = None, validate: bool = True,
                 time: float | None = None) -> None:
         """Solve smoothing lengths, run the density and force loops (see class docstring).

@@ -124,6 +124,10 @@ def load_checkpoint(path) -> tuple[Simulation, dict]:
     sim.output_index = state["output_index"]
     sim.segment = state["segment"]
     sim._initialised = state["initialised"]
+    if sim._initialised and sim.segment is None:
+        # saved between segments: the next segment starts with the limiter, which reuses the
+        # neighbour lists of the last (all-particle) force computation
+        sim.solver.restore_lists(sim.gas)
     n = len(next(iter(columns.values()))) if columns else 0
     sim.history = [StepRecord(**{k: v[i].item() for k, v in columns.items()}) for i in range(n)]
     return sim, metadata

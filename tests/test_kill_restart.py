@@ -1,0 +1,97 @@
+"""No lost work: a Santa Barbara run killed with SIGKILL mid-run (and one stopped by SIGTERM)
+continues with --restart to the same final state, bit for bit, as an uninterrupted run."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+import disph
+
+SOURCE = str(Path(disph.__file__).resolve().parents[1])
+PARAMS = """[santa_barbara]
+grid_size = 16
+z_end = 24.0
+output_redshifts = [40.0, 32.0, 24.0]
+"""
+
+
+def _command(output: Path, params: Path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "disph.cli", "santa-barbara", "--params", str(params), "--schemes", "disph",
+            "--output", str(output), "--no-analysis", "--quiet", *extra]
+
+
+def _env() -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = SOURCE + os.pathsep + env.get("PYTHONPATH", "")
+    env.setdefault("NUMBA_NUM_THREADS", "1")
+    return env
+
+
+def _start(output: Path, params: Path, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen(_command(output, params, *extra), env=_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for(path: Path, process: subprocess.Popen, timeout: float = 300.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not path.exists():
+        if process.poll() is not None:
+            pytest.fail(f"the run ended (status {process.returncode}) before {path.name} appeared: "
+                        f"{process.stderr.read()}")
+        if time.monotonic() > deadline:
+            process.kill()
+            pytest.fail(f"{path} did not appear within {timeout} s")
+        time.sleep(0.05)
+
+
+def _final_state(run: Path) -> dict:
+    with h5py.File(run / "disph" / "snapshot_0002.hdf5", "r") as f:
+        assert abs(float(np.ravel(f["Header"].attrs["Redshift"])[0]) - 24.0) < 1e-9
+        return {f"{group}/{name}": f[group][name][...] for group in ("PartType0", "PartType1") for name in f[group]}
+
+
+@pytest.mark.slow
+def test_sigkill_then_sigterm_then_restart_matches_uninterrupted_run(tmp_path):
+    params = tmp_path / "sb.toml"
+    params.write_text(PARAMS)
+    env = _env()
+    # Prime the numba cache so that every process below runs the same cached machine code.
+    prime = tmp_path / "prime.toml"
+    prime.write_text("[santa_barbara]\ngrid_size = 16\nz_end = 60.0\noutput_redshifts = [60.0]\n")
+    subprocess.run(_command(tmp_path / "prime", prime), env=env, check=True, capture_output=True)
+
+    straight = tmp_path / "straight"
+    subprocess.run(_command(straight, params), env=env, check=True, capture_output=True)
+
+    run = tmp_path / "interrupted"
+    checkpoint = run / "disph" / "checkpoint.hdf5"
+    process = _start(run, params)
+    _wait_for(run / "disph" / "snapshot_0000.hdf5", process)  # the checkpoint of snapshot 0 follows it
+    _wait_for(checkpoint, process)
+    time.sleep(0.5)  # into the next segment: work after the checkpoint is lost and redone
+    assert process.poll() is None, "the run finished before it could be killed"
+    process.send_signal(signal.SIGKILL)
+    assert process.wait(timeout=60) == -signal.SIGKILL
+    assert not (run / "disph" / "snapshot_0002.hdf5").exists()
+
+    process = _start(run, params, "--restart")
+    _wait_for(run / "disph" / "snapshot_0001.hdf5", process)
+    process.send_signal(signal.SIGTERM)
+    _out, err = process.communicate(timeout=120)
+    if process.returncode == 0:  # the signal came after the last step: nothing to test there
+        pytest.skip("run finished before SIGTERM arrived")
+    assert process.returncode == 128 + signal.SIGTERM, err
+    assert "SIGTERM" in err and "--restart" in err and err.strip().count("\n") == 0, err
+
+    subprocess.run(_command(run, params, "--restart"), env=env, check=True, capture_output=True)
+    expected, got = _final_state(straight), _final_state(run)
+    assert sorted(expected) == sorted(got)
+    for name, array in expected.items():
+        assert np.array_equal(array, got[name]), name
