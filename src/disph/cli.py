@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -33,8 +34,63 @@ Smoothing lengths in disph are kernel support radii H; files store h = H/gamma_K
 """
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (``disph run: error: ...``) and exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _add_ics_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--ics FILE`` and the unit options of GADGET/SWIFT files (the [initial_conditions] keys)."""
+    group = parser.add_argument_group("initial conditions from a file (disph, GADGET binary 1/2, GADGET/SWIFT HDF5)")
+    group.add_argument("--ics", metavar="FILE", help="IC file or multi-file prefix to run instead of generating ICs")
+    group.add_argument("--ics-format", choices=["auto", "disph", "gadget"], help="file kind (default: detect)")
+    group.add_argument("--length-unit-kpc-over-h", type=float, help="GADGET length unit in kpc/h (1000 for Mpc/h)")
+    group.add_argument("--mass-unit-msun-over-h", type=float, help="GADGET mass unit in Msun/h (default 1e10)")
+    group.add_argument("--velocity-unit-kms", type=float, help="GADGET velocity unit in km/s (default 1)")
+    group.add_argument("--no-h-factors", action="store_true", help="lengths and masses carry no 1/h (SWIFT style)")
+    group.add_argument("--no-sqrt-a-velocities", action="store_true",
+                       help="velocities are peculiar velocities, not GADGET's v/sqrt(a)")
+    group.add_argument("--ics-redshift", type=float, help="redshift of the file (default: its header)")
+    group.add_argument("--sphere-radius-mpc", type=float,
+                       help="comoving sphere cut about the box centre (default 32; 0 keeps every particle)")
+
+
+_ICS_OPTIONS = {"ics_format": "format", "length_unit_kpc_over_h": "length_unit_kpc_over_h",
+                "mass_unit_msun_over_h": "mass_unit_msun_over_h", "velocity_unit_kms": "velocity_unit_kms",
+                "ics_redshift": "redshift", "sphere_radius_mpc": "sphere_radius_mpc"}
+
+
+def _ics_options_from_args(args) -> dict:
+    """The [initial_conditions] keys given on the command line, checked."""
+    from .config import PARAMETER_SPECS, check_value
+
+    options = {key: getattr(args, name) for name, key in _ICS_OPTIONS.items() if getattr(args, name) is not None}
+    if options.get("sphere_radius_mpc") == 0:
+        options["sphere_radius_mpc"] = None
+    if args.no_h_factors:
+        options["h_factors"] = False
+    if args.no_sqrt_a_velocities:
+        options["sqrt_a_velocities"] = False
+    specs = PARAMETER_SPECS["initial_conditions"]
+    return {k: check_value("initial_conditions", k, v, specs[k], _option_name(k)) for k, v in options.items()}
+
+
+def _option_name(key: str) -> str:
+    names = {v: k for k, v in _ICS_OPTIONS.items()}
+    return "--" + names.get(key, key).replace("_", "-")
+
+
+def _check_option(table: str, key: str, value, option: str):
+    """A command-line value checked against the spec of the TOML key it sets."""
+    from .config import PARAMETER_SPECS, check_value
+
+    return check_value(table, key, value, PARAMETER_SPECS[table][key], option)
+
+
 def _build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="disph",
         description="Cosmological N-body + SPH with standard SPH (SSPH) and density-independent SPH (DISPH).",
         epilog=EPILOG,
@@ -62,6 +118,7 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                      help="override one parameter, e.g. --set viscosity.alpha_min=0.05")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_ics_arguments(run)
 
     demo = sub.add_parser("demo", help="the built-in default comparison of SSPH and DISPH")
     demo.add_argument("--output", default="demo", help="output folder (default: demo)")
@@ -86,6 +143,7 @@ def _build_parser() -> argparse.ArgumentParser:
     sb_run.add_argument("--restart", action="store_true", help="continue each scheme from its checkpoint")
     sb_run.add_argument("--no-analysis", action="store_true", help="skip the comparison report")
     sb_run.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_ics_arguments(sb_run)
 
     analyze = sub.add_parser("analyze", help="cluster analysis and comparison figures of finished runs",
                              description="Centre, R200, M200, gas fraction, profiles, entropy core, maps and clumps "
@@ -127,17 +185,47 @@ def _cmd_run(args) -> int:
         params.problem.name = args.problem
     if args.scheme:
         params.hydro.scheme = args.scheme
-    if args.resolution:
-        params.problem.resolution = args.resolution
+    if args.resolution is not None:
+        params.problem.resolution = _check_option("problem", "resolution", args.resolution, "--resolution")
     if args.t_end is not None:
-        params.time.t_end = args.t_end
+        params.time.t_end = _check_option("time", "t_end", args.t_end, "--t-end")
     if args.output:
         params.output.directory = args.output
     if args.conductivity is not None:
-        params.conductivity.update(enabled=True, alpha_max=args.conductivity)
+        alpha = _check_option("conductivity", "alpha_max", args.conductivity, "--conductivity")
+        params.conductivity.update(enabled=True, alpha_max=alpha)
     for assignment in args.set:
         apply_override(params, assignment)
+    ics_options = _ics_options_from_args(args)
+    if args.ics or ics_options:
+        params.initial_conditions = dataclasses.replace(params.initial_conditions, **ics_options,
+                                                        **({"file": args.ics} if args.ics else {}))
+    if params.initial_conditions.file is not None:
+        return _run_ics_file(params, progress=not args.quiet)
     out = run_problem(params, progress=not args.quiet)
+    print(f"wrote {out}")
+    return 0
+
+
+def _run_ics_file(params, progress: bool) -> int:
+    """``disph run --ics FILE``: the file's particles from its redshift to z_end, vacuum boundary, tree gravity."""
+    from .cosmological_run import RunInterrupted, SantaBarbaraConfig, run_santa_barbara
+
+    ic = params.initial_conditions
+    conductivity = params.conductivity_params()
+    neighbours = params.neighbours
+    config = SantaBarbaraConfig(
+        scheme=params.hydro.scheme, courant=params.time.courant, acceleration_eta=params.time.acceleration_eta,
+        limiter=params.time.limiter, theta=params.gravity.theta, output=params.output.directory,
+        conductivity_alpha_max=conductivity.alpha_max if conductivity.enabled else None,
+        neighbours=float(neighbours.get("target", 128.0)), neighbour_tolerance=float(neighbours.get("tolerance", 8.0)),
+        z_end=ic.z_end, output_redshifts=ic.output_redshifts, ics=ic.file, ics_options=ic.reader_options(),
+    )
+    try:
+        out = run_santa_barbara(config, progress=progress)
+    except RunInterrupted as stop:
+        print(f"disph run: {stop}", file=sys.stderr)
+        return stop.exit_status
     print(f"wrote {out}")
     return 0
 
@@ -158,34 +246,66 @@ def _cmd_warmup(_args) -> int:
     return 0
 
 
-def _santa_barbara_configs(args):
-    import dataclasses
+def _read_toml(path: str, tables: tuple[str, ...]) -> dict:
+    """The tables of a TOML parameter file; unknown tables are errors."""
     import tomllib
 
+    try:
+        with open(path, "rb") as handle:
+            data = tomllib.load(handle)
+    except FileNotFoundError:
+        raise ValueError(f"parameter file {path} does not exist") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ValueError(f"parameter file {path}: {err}") from None
+    unknown = sorted(set(data) - set(tables))
+    if unknown:
+        raise ValueError(f"{path}: unknown table(s) {unknown}; allowed: {list(tables)}")
+    for table, values in data.items():
+        if not isinstance(values, dict):
+            raise ValueError(f"{path}: [{table}] must be a table, got {values!r}")
+    return data
+
+
+def _parse_scheme_entry(entry: str) -> tuple[str, float | None]:
+    """"ssph", "disph" or "ssph+ac<ALPHA>" -> (scheme, alpha_AC,max or None)."""
+    scheme, alpha = entry.strip(), None
+    if "+ac" in scheme:
+        scheme, alpha_text = scheme.split("+ac", 1)
+        try:
+            alpha = float(alpha_text or 1.0)
+        except ValueError:
+            alpha = alpha_text
+        alpha = _check_option("santa_barbara", "conductivity_alpha_max", alpha, f"--schemes {entry}")
+    return _check_option("santa_barbara", "scheme", scheme, f"--schemes {entry}"), alpha
+
+
+def _santa_barbara_configs(args):
+
+    from .config import PARAMETER_SPECS, check_table
     from .cosmological_run import SantaBarbaraConfig
 
-    base = {}
+    base, ics_options = {}, {}
     if args.params:
-        with open(args.params, "rb") as handle:
-            data = tomllib.load(handle)
-        unknown = sorted(set(data) - {"santa_barbara"})
-        if unknown:
-            raise ValueError(f"{args.params}: unknown table(s) {unknown}; only [santa_barbara] is read")
-        base = dict(data.get("santa_barbara", {}))
-        allowed = {f.name for f in dataclasses.fields(SantaBarbaraConfig)}
-        bad = sorted(set(base) - allowed)
-        if bad:
-            raise ValueError(f"{args.params}: unknown key(s) {bad} in [santa_barbara]; allowed: {sorted(allowed)}")
+        data = _read_toml(args.params, ("santa_barbara", "initial_conditions"))
+        base = check_table("santa_barbara", dict(data.get("santa_barbara", {})), PARAMETER_SPECS["santa_barbara"],
+                           args.params)
+        ics_options = check_table("initial_conditions", dict(data.get("initial_conditions", {})),
+                                  PARAMETER_SPECS["initial_conditions"], args.params)
+    ics_options.update(_ics_options_from_args(args))
+    ics_file = args.ics or ics_options.pop("file", None) or base.pop("ics", None)
+    ics_options.pop("file", None)
+    for key in ("z_end", "output_redshifts"):  # [initial_conditions] keys of `disph run`
+        if key in ics_options:
+            base.setdefault(key, ics_options.pop(key))
     configs = []
     for entry in args.schemes.split(","):
-        entry = entry.strip()
-        scheme, alpha = entry, None
-        if "+ac" in entry:
-            scheme, alpha_text = entry.split("+ac", 1)
-            alpha = float(alpha_text or 1.0)
+        scheme, alpha = _parse_scheme_entry(entry)
         # command-line options override the parameter file, which overrides the defaults
-        overrides = {k: v for k, v in (("grid_size", args.grid_size), ("seed", args.seed), ("z_end", args.z_end))
+        overrides = {k: _check_option("santa_barbara", k, v, "--" + k.replace("_", "-"))
+                     for k, v in (("grid_size", args.grid_size), ("seed", args.seed), ("z_end", args.z_end))
                      if v is not None}
+        if ics_file is not None:
+            overrides.update(ics=ics_file, ics_options=ics_options)
         values = {**base, **overrides, "scheme": scheme, "conductivity_alpha_max": alpha}
         config = SantaBarbaraConfig(**values)
         config = dataclasses.replace(config, output=str(Path(args.output) / config.label))
@@ -216,8 +336,26 @@ def _cmd_santa_barbara(args) -> int:
 
 def _cmd_analyze(args) -> int:
     from .analysis import run_analyze
+    from .config import Spec, check_value
+
+    for name, unit in (("pixel_size", "kpc"), ("softening_dm", "kpc"), ("softening_gas", "kpc")):
+        check_value("analyze", name, getattr(args, name), Spec("float", unit, low=0.0, open_low=True),
+                    "--" + name.replace("_", "-"))
 
     return run_analyze(args)
+
+
+def _check_ics_santa_barbara_options(args) -> None:
+    for key, option in (("grid_size", "--grid-size"), ("seed", "--seed"), ("z_start", "--z-start"),
+                        ("softening_dm", "--softening-dm"), ("softening_gas", "--softening-gas"),
+                        ("peak_overdensity_z0", "--peak-overdensity-z0")):
+        _check_option("santa_barbara", key, getattr(args, key), option)
+    if args.parent_grid_size is not None:
+        _check_option("santa_barbara", "grid_size", args.parent_grid_size, "--parent-grid-size")
+    from .config import Spec, check_value
+
+    check_value("santa_barbara", "peak_height", args.peak_height, Spec("float", "sigma_G", low=-20.0, high=20.0),
+                "--peak-height")
 
 
 def _cmd_ics(args) -> int:
@@ -226,15 +364,19 @@ def _cmd_ics(args) -> int:
     if args.ics_kind == "santa-barbara":
         from .ics.santa_barbara import make_santa_barbara_ics
 
+        _check_ics_santa_barbara_options(args)
         ics = make_santa_barbara_ics(
             grid_size=args.grid_size, seed=args.seed, z_start=args.z_start, peak_height=args.peak_height,
             zero_gradient=args.zero_gradient, softening_dm=args.softening_dm, softening_gas=args.softening_gas,
             parent_grid_size=args.parent_grid_size, peak_overdensity_z0=args.peak_overdensity_z0,
         )
     else:
-        from .io.gadget import ics_from_gadget
+        from .io.gadget_ics import ics_from_gadget
 
-        ics = ics_from_gadget(args.input, length_unit_kpc_over_h=args.length_unit_kpc_over_h)
+        unit = args.length_unit_kpc_over_h
+        if unit is not None:
+            _check_option("initial_conditions", "length_unit_kpc_over_h", unit, "--length-unit-kpc-over-h")
+        ics = ics_from_gadget(args.input, length_unit_kpc_over_h=unit)
     path = write_initial_conditions(args.output, ics)
     print(f"wrote {path}: {ics.n_gas} gas + {ics.n_dm} DM particles at z = {ics.redshift:g}")
     return 0
@@ -250,8 +392,9 @@ def main(argv: list[str] | None = None) -> int:
                 "santa-barbara": _cmd_santa_barbara, "analyze": _cmd_analyze}
     try:
         return handlers[args.command](args)
-    except (ValueError, FileNotFoundError) as err:
-        print(f"disph {args.command}: error: {err}", file=sys.stderr)
+    except (ValueError, OSError) as err:  # bad input: one line, no traceback
+        message = " ".join(str(err).split())
+        print(f"disph {args.command}: error: {message}", file=sys.stderr)
         return 2
 
 

@@ -46,11 +46,20 @@ Example (every key optional; unknown sections or keys are errors)::
     [output]
     directory = "output"
     snapshots = 5         # evenly spaced in time, including start and end
+
+    [initial_conditions]  # run an IC file instead of a problem (see InitialConditionsSection)
+    file = "ics.hdf5"     # disph, GADGET binary (format 1/2, prefix of a multi-file set) or GADGET/SWIFT HDF5
+    length_unit_kpc_over_h = 1000.0   # GADGET files only; default: the file's /Units, else 1 (kpc/h)
+    z_end = 0.0
+
+Every key is checked against :data:`PARAMETER_SPECS` (type, unit, range); a bad value raises
+:class:`ParameterError` naming the table, the key, the value and what is allowed.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -58,6 +67,177 @@ from pathlib import Path
 from .hydro.conductivity import ConductivityParams
 from .hydro.viscosity import ViscosityParams
 from .neighbours import NeighbourSettings
+
+
+# --------------------------------------------------------------------------------------
+# What every key may hold: type, unit, range.  One table per TOML table.
+# --------------------------------------------------------------------------------------
+
+
+class ParameterError(ValueError):
+    """A parameter value that is not allowed; the message names the key, the value and what is allowed."""
+
+
+@dataclass(frozen=True)
+class Spec:
+    """What one parameter may hold.
+
+    ``kind``: "float", "int", "bool", "str" or "floats" (a list of numbers); ``unit``: its unit
+    (shown in errors); ``low``/``high``: bounds, exclusive where ``open_low``/``open_high``;
+    ``choices``: the allowed strings; ``optional``: None (or the string "none") allowed;
+    ``power_of_two``: ints only.
+    """
+
+    kind: str
+    unit: str = ""
+    low: float | None = None
+    high: float | None = None
+    open_low: bool = False
+    open_high: bool = False
+    choices: tuple = ()
+    optional: bool = False
+    power_of_two: bool = False
+
+    def allowed(self) -> str:
+        """What is allowed, in words (e.g. "a number > 0 [kpc]")."""
+        noun = {"float": "a number", "int": "an integer", "bool": "true or false", "str": "a string",
+                "floats": "a list of numbers"}[self.kind]
+        if self.choices:
+            noun = "one of " + ", ".join(repr(c) for c in self.choices)
+        if self.power_of_two:
+            noun = "a power of two"
+        bounds = []
+        if self.low is not None and self.high is not None:
+            bounds.append(f"in {'(' if self.open_low else '['}{self.low:g}, {self.high:g}{')' if self.open_high else ']'}")
+        elif self.low is not None:
+            bounds.append(f"{'>' if self.open_low else '>='} {self.low:g}")
+        elif self.high is not None:
+            bounds.append(f"{'<' if self.open_high else '<='} {self.high:g}")
+        text = " ".join([noun, *bounds]) + (" each" if self.kind == "floats" and bounds else "")
+        if self.unit:
+            text += f" [{self.unit}]"
+        return text + (" or none" if self.optional else "")
+
+    def _in_range(self, x: float) -> bool:
+        if not math.isfinite(x):
+            return False
+        if self.low is not None and (x < self.low or (self.open_low and x == self.low)):
+            return False
+        return not (self.high is not None and (x > self.high or (self.open_high and x == self.high)))
+
+    def convert(self, value):
+        """``value`` as this kind (int -> float for numbers), or None if not allowed."""
+        if self.optional and (value is None or (isinstance(value, str) and value.lower() == "none")):
+            return None
+        if self.kind == "bool":
+            return value if isinstance(value, bool) else _BAD
+        if self.kind == "str":
+            if not isinstance(value, str) or (self.choices and value not in self.choices):
+                return _BAD
+            return value
+        if self.kind == "floats":
+            if not isinstance(value, (list, tuple)):
+                return _BAD
+            items = [self._number(v, float) for v in value]
+            return _BAD if any(v is _BAD for v in items) else items
+        return self._number(value, int if self.kind == "int" else float)
+
+    def _number(self, value, kind):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return _BAD
+        if kind is int and not isinstance(value, int):
+            return _BAD
+        if not self._in_range(float(value)):
+            return _BAD
+        if self.power_of_two and (value < 1 or int(value) & (int(value) - 1)):
+            return _BAD
+        return kind(value)
+
+
+_BAD = object()
+
+
+def check_value(table: str, key: str, value, spec: Spec, source: str | None = None):
+    """Return ``value`` converted to its kind, or raise :class:`ParameterError` naming the key,
+    the value and what is allowed (``source``: the file or option it came from)."""
+    converted = spec.convert(value)
+    if converted is _BAD:
+        where = f"{source}: " if source else ""
+        raise ParameterError(f"{where}[{table}] {key} = {value!r} is not allowed: expected {spec.allowed()}")
+    return converted
+
+
+def check_table(table: str, values: dict, specs: dict, source: str | None = None, known_only: bool = False) -> dict:
+    """Check every key of one table; unknown keys are errors unless ``known_only`` (then skipped)."""
+    unknown = sorted(set(values) - set(specs))
+    if unknown and not known_only:
+        where = f"{source}: " if source else ""
+        raise ParameterError(f"{where}unknown key(s) {unknown} in [{table}]; allowed: {sorted(specs)}")
+    return {k: check_value(table, k, v, specs[k], source) if k in specs else v for k, v in values.items()}
+
+
+_POSITIVE = Spec("float", low=0.0, open_low=True)
+_FRACTION = Spec("float", low=0.0, high=1.0, open_low=True)
+
+PARAMETER_SPECS: dict[str, dict[str, Spec]] = {
+    "problem": {"name": Spec("str"), "resolution": Spec("int", "particles per unit length", low=2, high=4096,
+                                                        optional=True)},
+    "hydro": {"scheme": Spec("str", choices=("ssph", "disph")),
+              "kernel": Spec("str", choices=("wendland_c4", "cubic_spline")),
+              "gamma": Spec("float", low=1.0, high=3.0, open_low=True)},
+    "neighbours": {"target": Spec("float", "neighbours", low=1.0, high=10000.0),
+                   "tolerance": Spec("float", "neighbours", low=0.0, high=10000.0),
+                   "mode": Spec("str", choices=("count", "smoothed")),
+                   "max_iterations": Spec("int", low=1, high=10000)},
+    "viscosity": {"alpha_min": Spec("float", low=0.0, high=10.0), "alpha_max": Spec("float", low=0.0, high=10.0),
+                  "beta": Spec("float", low=0.0, high=100.0), "decay_constant": Spec("float", low=0.0, high=10.0),
+                  "time_dependent": Spec("bool"), "rosswog": Spec("bool"), "balsara": Spec("bool")},
+    "conductivity": {"enabled": Spec("bool"), "alpha_max": Spec("float", low=0.0, high=10.0, open_low=True),
+                     "prefactor": Spec("float", low=0.0, high=100.0, open_low=True)},
+    "time": {"courant": _FRACTION, "energy_factor": _POSITIVE, "acceleration_eta": _POSITIVE,
+             "t_end": Spec("float", "problem time units", low=0.0, open_low=True, optional=True),
+             "individual": Spec("bool", optional=True), "limiter": Spec("bool"), "fast": Spec("bool")},
+    "gravity": {"theta": Spec("float", "rad", low=0.0, high=2.0), "quadrupole": Spec("bool")},
+    "output": {"directory": Spec("str"), "snapshots": Spec("int", low=1, high=100000)},
+    "initial_conditions": {
+        "file": Spec("str", optional=True),
+        "format": Spec("str", choices=("auto", "disph", "gadget")),
+        "h": Spec("float", "H0 / (100 km/s/Mpc)", low=0.0, high=2.0, open_low=True),
+        "length_unit_kpc_over_h": Spec("float", "kpc/h", low=0.0, open_low=True, optional=True),
+        "mass_unit_msun_over_h": Spec("float", "Msun/h", low=0.0, open_low=True, optional=True),
+        "velocity_unit_kms": Spec("float", "km/s", low=0.0, open_low=True, optional=True),
+        "h_factors": Spec("bool"),
+        "sqrt_a_velocities": Spec("bool"),
+        "redshift": Spec("float", low=0.0, open_low=True, optional=True),
+        "sphere_radius_mpc": Spec("float", "comoving Mpc", low=0.0, open_low=True, optional=True),
+        "z_end": Spec("float", low=0.0),
+        "output_redshifts": Spec("floats", low=0.0, optional=True),
+    },
+    "santa_barbara": {
+        "grid_size": Spec("int", "particles per dimension", low=16, high=256, power_of_two=True),
+        "seed": Spec("int", low=0, high=2**32 - 1),
+        "scheme": Spec("str", choices=("ssph", "disph")),
+        "conductivity_alpha_max": Spec("float", low=0.0, high=10.0, open_low=True, optional=True),
+        "z_start": Spec("float", low=0.0, high=1000.0, open_low=True),
+        "z_end": Spec("float", low=0.0, high=1000.0),
+        "peak_overdensity_z0": Spec("float", "linear overdensity at z = 0", low=-10.0, high=100.0, optional=True),
+        "output_redshifts": Spec("floats", low=0.0, high=1000.0, optional=True),
+        "softening_dm": Spec("float", "physical kpc", low=0.0, open_low=True, optional=True),
+        "softening_gas": Spec("float", "physical kpc", low=0.0, open_low=True, optional=True),
+        "theta": Spec("float", "rad", low=0.0, high=2.0),
+        "courant": _FRACTION,
+        "acceleration_eta": _POSITIVE,
+        "max_step_fraction": Spec("float", "of cosmic time", low=0.0, high=1.0, open_low=True),
+        "limiter": Spec("bool"),
+        "neighbours": Spec("float", "neighbours", low=1.0, high=10000.0),
+        "neighbour_tolerance": Spec("float", "neighbours", low=0.0, high=10000.0),
+        "softening_physical_below_z": Spec("float", low=0.0),
+        "checkpoint_minutes": Spec("float", "minutes", low=0.0, open_low=True),
+        "output": Spec("str"),
+        "ics": Spec("str", optional=True),
+    },
+}
+"""Every key of every TOML table (the [santa_barbara] table: :class:`disph.cosmological_run.SantaBarbaraConfig`)."""
 
 
 @dataclass
@@ -101,6 +281,38 @@ class OutputSection:
 
 
 @dataclass
+class InitialConditionsSection:
+    """An IC file to run instead of a built-in problem (``disph run --ics FILE``), and how to read it.
+
+    ``format``: "auto" (detect), "disph" (a disph IC/snapshot file in its own units) or
+    "gadget" (GADGET binary format 1/2 or GADGET/SWIFT HDF5, one file or a multi-file set);
+    the unit keys (None: from the file's /Units group, else GADGET's kpc/h, 1e10 Msun/h,
+    km/s), ``h_factors`` (lengths and masses carry 1/h), ``sqrt_a_velocities`` (GADGET's
+    v/sqrt(a) convention), ``h`` and ``redshift`` (None: the header's) apply to GADGET files,
+    which are comoving and converted to physical coordinates at the file's redshift;
+    ``sphere_radius_mpc``: the comoving sphere cut about the box centre (None: every particle).
+    The run goes from the file's redshift to ``z_end`` with snapshots at ``output_redshifts``.
+    """
+
+    file: str | None = None
+    format: str = "auto"
+    h: float = 0.5
+    length_unit_kpc_over_h: float | None = None
+    mass_unit_msun_over_h: float | None = None
+    velocity_unit_kms: float | None = None
+    h_factors: bool = True
+    sqrt_a_velocities: bool = True
+    redshift: float | None = None
+    sphere_radius_mpc: float | None = 32.0
+    z_end: float = 0.0
+    output_redshifts: list | None = None
+
+    def reader_options(self) -> dict:
+        """The keyword arguments of :func:`disph.io.initial_conditions.load_initial_conditions`."""
+        return {k: v for k, v in dataclasses.asdict(self).items() if k not in ("file", "z_end", "output_redshifts")}
+
+
+@dataclass
 class RunParameters:
     """All parameters of a run; section names are the TOML table names."""
 
@@ -112,6 +324,7 @@ class RunParameters:
     time: TimeSection = field(default_factory=TimeSection)
     gravity: GravitySection = field(default_factory=GravitySection)
     output: OutputSection = field(default_factory=OutputSection)
+    initial_conditions: InitialConditionsSection = field(default_factory=InitialConditionsSection)
 
     def neighbour_settings(self, dim: int) -> NeighbourSettings:
         return NeighbourSettings.for_dimension(dim, kernel=self.hydro.kernel, **self.neighbours)
@@ -132,28 +345,25 @@ _SECTIONS = {
     "time": TimeSection,
     "gravity": GravitySection,
     "output": OutputSection,
+    "initial_conditions": InitialConditionsSection,
 }
 
 
-def _check_keys(source: str, section: str, values: dict) -> None:
-    allowed = {f.name for f in dataclasses.fields(_SECTIONS[section])}
-    if section == "neighbours":
-        allowed.discard("kernel")
-    unknown = sorted(set(values) - allowed)
-    if unknown:
-        raise ValueError(f"{source}: unknown key(s) {unknown} in [{section}]; allowed: {sorted(allowed)}")
+def _check_keys(source: str, section: str, values: dict) -> dict:
+    """The values of one table, each checked against :data:`PARAMETER_SPECS` (unknown keys are errors)."""
+    return check_table(section, values, PARAMETER_SPECS[section], source)
 
 
 def parameters_from_dict(data: dict, source: str = "parameters") -> RunParameters:
     """Build :class:`RunParameters` from nested dicts, rejecting unknown sections and keys."""
     unknown = sorted(set(data) - set(_SECTIONS))
     if unknown:
-        raise ValueError(f"{source}: unknown section(s) {unknown}; allowed: {sorted(_SECTIONS)}")
+        raise ParameterError(f"{source}: unknown table(s) {unknown}; allowed: {sorted(_SECTIONS)}")
     params = RunParameters()
     for section, values in data.items():
         if not isinstance(values, dict):
-            raise ValueError(f"{source}: [{section}] must be a table")
-        _check_keys(source, section, values)
+            raise ParameterError(f"{source}: [{section}] must be a table, got {values!r}")
+        values = _check_keys(source, section, values)
         current = getattr(params, section)
         if isinstance(current, dict):
             current.update(values)
@@ -165,7 +375,7 @@ def parameters_from_dict(data: dict, source: str = "parameters") -> RunParameter
         params.conductivity_params()
         NeighbourSettings(**{**params.neighbours})
     except (TypeError, ValueError) as err:
-        raise ValueError(f"{source}: {err}") from None
+        raise ParameterError(f"{source}: {err}") from None
     return params
 
 
@@ -185,17 +395,16 @@ def load_parameters(path: str | Path) -> RunParameters:
 def apply_override(params: RunParameters, assignment: str) -> None:
     """Apply ``section.key=value`` (value parsed as TOML) to ``params``."""
     if "=" not in assignment or "." not in assignment.split("=", 1)[0]:
-        raise ValueError(f"override {assignment!r} must look like section.key=value")
+        raise ParameterError(f"--set {assignment!r} must look like section.key=value")
     name, raw = assignment.split("=", 1)
     section, key = name.strip().split(".", 1)
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw
-    merged = {section: {key: value}}
-    _check_keys("override", section, merged[section]) if section in _SECTIONS else None
     if section not in _SECTIONS:
-        raise ValueError(f"override: unknown section {section!r}; allowed: {sorted(_SECTIONS)}")
+        raise ParameterError(f"--set {assignment}: unknown section {section!r}; allowed: {sorted(_SECTIONS)}")
+    value = _check_keys(f"--set {assignment}", section, {key: value})[key]
     current = getattr(params, section)
     if isinstance(current, dict):
         current[key] = value

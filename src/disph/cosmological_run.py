@@ -57,7 +57,10 @@ class SantaBarbaraConfig:
     z = 63 they stay below the particle spacing; set it to ``z_start`` for softenings
     physical throughout); ``max_step_fraction``: largest
     step as a fraction of cosmic time (physics.md §7.2); ``checkpoint_minutes``: wall time
-    between checkpoints (besides the one written at every snapshot).
+    between checkpoints (besides the one written at every snapshot).  ``ics``: an IC file
+    (disph, GADGET binary or GADGET/SWIFT HDF5, see :mod:`disph.io.initial_conditions`) to run
+    instead of generating the ICs, read with ``ics_options`` (the [initial_conditions] keys);
+    ``z_start`` and ``grid_size`` then come from the file.
     """
 
     grid_size: int = 16
@@ -80,8 +83,11 @@ class SantaBarbaraConfig:
     softening_physical_below_z: float = 3.0
     checkpoint_minutes: float = 10.0
     output: str = "santa_barbara"
+    ics: str | None = None
+    ics_options: dict = field(default_factory=dict)
 
     def __post_init__(self):
+        _check_config_values(self)
         if self.scheme not in ("ssph", "disph"):
             raise ValueError(f"scheme must be 'ssph' or 'disph', got {self.scheme!r}")
         if self.z_end < 0 or self.z_end >= self.z_start:
@@ -98,6 +104,18 @@ class SantaBarbaraConfig:
         if self.conductivity_alpha_max is not None:
             return f"{self.scheme}_ac{self.conductivity_alpha_max:g}"
         return self.scheme
+
+
+def _check_config_values(config: "SantaBarbaraConfig") -> None:
+    """Type and range of every field that has a spec in :data:`disph.config.PARAMETER_SPECS`."""
+    from .config import PARAMETER_SPECS, check_table
+
+    values = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)}
+    checked = check_table("santa_barbara", values, PARAMETER_SPECS["santa_barbara"], known_only=True)
+    for name, value in checked.items():
+        object.__setattr__(config, name, value)
+    options = dict(config.ics_options or {})
+    check_table("initial_conditions", options, PARAMETER_SPECS["initial_conditions"])
 
 
 def _gas_fields(sim: Simulation, h: float, redshift: float) -> dict:
@@ -139,12 +157,50 @@ def apply_softening(sim: Simulation, config: SantaBarbaraConfig, redshift: float
     sim.dm.softening[:] = eps_dm * factor
 
 
+def initial_conditions_for(config: SantaBarbaraConfig):
+    """The ICs of a run and its config made consistent with them: generated, or read from ``config.ics``.
+
+    For a file, ``z_start`` becomes the file's redshift, ``grid_size`` the file's lattice (if
+    it records one) and unset softenings the file's (largest per species); EdS with h = 0.5
+    is required (the run's cosmic time assumes it).
+    """
+    if config.ics is None:
+        ics = make_santa_barbara_ics(
+            grid_size=config.grid_size, seed=config.seed, z_start=config.z_start, softening_dm=config.softening_dm,
+            softening_gas=config.softening_gas, peak_overdensity_z0=config.peak_overdensity_z0,
+        )
+        return ics, config
+    from .io.initial_conditions import load_initial_conditions
+
+    options = {k: v for k, v in config.ics_options.items() if k not in ("file", "z_end", "output_redshifts")}
+    ics = load_initial_conditions(config.ics, **options)
+    if abs(ics.h - 0.5) > 1e-12 or abs(ics.Omega_m - 1.0) > 1e-6:
+        raise ValueError(f"initial conditions {config.ics}: h = {ics.h}, Omega_m = {ics.Omega_m}; the run assumes "
+                         "the Santa Barbara cosmology (Einstein-de Sitter, h = 0.5)")
+    if ics.n_gas == 0:
+        raise ValueError(f"initial conditions {config.ics}: no gas particles")
+    if not config.z_end < ics.redshift:
+        raise ValueError(f"initial conditions {config.ics} are at z = {ics.redshift:g}, not above z_end = "
+                         f"{config.z_end:g}")
+    eps_dm = config.softening_dm if config.softening_dm is not None else (
+        float(ics.dm_softening.max()) if ics.n_dm else None)
+    eps_gas = config.softening_gas if config.softening_gas is not None else float(ics.gas_softening.max())
+    redshifts = config.output_redshifts
+    if redshifts is not None:
+        redshifts = [z for z in redshifts if z <= ics.redshift]
+    config = dataclasses.replace(config, z_start=float(ics.redshift), grid_size=ics.grid_size or config.grid_size,
+                                 softening_dm=eps_dm, softening_gas=eps_gas, output_redshifts=redshifts)
+    return ics, config
+
+
 def build_simulation(config: SantaBarbaraConfig) -> Simulation:
-    """Make the ICs and the :class:`Simulation` of a Santa Barbara run."""
-    ics = make_santa_barbara_ics(
-        grid_size=config.grid_size, seed=config.seed, z_start=config.z_start, softening_dm=config.softening_dm,
-        softening_gas=config.softening_gas, peak_overdensity_z0=config.peak_overdensity_z0,
-    )
+    """Make (or read) the ICs and the :class:`Simulation` of a Santa Barbara run."""
+    ics, config = initial_conditions_for(config)
+    return simulation_from_ics(ics, config)
+
+
+def simulation_from_ics(ics, config: SantaBarbaraConfig) -> Simulation:
+    """The :class:`Simulation` of a Santa Barbara run from its InitialConditions."""
     gas = make_gas(ics.gas_positions, ics.gas_velocities, ics.gas_masses, ics.gas_internal_energy, ids=ics.gas_ids,
                    mean_molecular_weight=ics.gas_mean_molecular_weight, softening=ics.gas_softening,
                    alpha_visc=ViscosityParams().alpha_min)
@@ -201,7 +257,8 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
         saved = metadata.get("config", {})
         config = SantaBarbaraConfig(**{**saved, "output": str(out)})
     else:
-        sim = build_simulation(config)
+        ics, config = initial_conditions_for(config)
+        sim = simulation_from_ics(ics, config)
     redshifts = config.output_redshifts if config.output_redshifts is not None else default_output_redshifts(h)
     redshifts = [z for z in redshifts if config.z_end <= z <= config.z_start]
     output_times = [float(cosmology.cosmic_time(z, h)) for z in redshifts]

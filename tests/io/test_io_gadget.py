@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from disph.ics import cosmology
-from disph.io import gadget
+from disph.io import gadget, gadget_ics
 from disph.units import ASTRO_UNITS
 
 H = 0.5
@@ -203,7 +203,7 @@ def test_ics_from_gadget_binary_converts_units_and_splits(tmp_path):
     types = _lattice_ics(3)
     path = tmp_path / "sb.dat"
     write_binary(path, types, double=True)
-    ics = gadget.ics_from_gadget(path, h=H)
+    ics = gadget_ics.ics_from_gadget(path, h=H)
     inside, r_kpc, v, m = _expected_dm(types)
     assert ics.n_dm == ics.n_gas == int(inside.sum())
     np.testing.assert_allclose(ics.dm_positions, r_kpc, rtol=1e-13, atol=1e-10)
@@ -224,7 +224,7 @@ def test_gadget_hdf5_with_gas_is_not_split(tmp_path):
     types = _lattice_ics(4, with_gas=True)
     path = tmp_path / "ics.hdf5"
     write_hdf5(path, types)
-    ics = gadget.ics_from_gadget(path, h=H)
+    ics = gadget_ics.ics_from_gadget(path, h=H)
     _inside, r_kpc, v, m = _expected_dm(types)
     np.testing.assert_allclose(ics.dm_positions, r_kpc, rtol=1e-13, atol=1e-10)
     np.testing.assert_allclose(ics.dm_velocities, v, rtol=1e-13, atol=1e-9)
@@ -243,7 +243,7 @@ def test_swift_style_hdf5_units_from_file(tmp_path):
     write_hdf5(path, types, swift_style=True)
     snap = gadget.read_gadget_hdf5(path)
     assert math.isclose(snap.units["length_cgs"], 3.085677581e24)
-    ics = gadget.ics_from_gadget(path, h=H, h_factors=False, sqrt_a_velocities=False)
+    ics = gadget_ics.ics_from_gadget(path, h=H, h_factors=False, sqrt_a_velocities=False)
     _inside, r_kpc, v, m = _expected_dm(types)
     np.testing.assert_allclose(ics.dm_positions, r_kpc, rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(ics.dm_velocities, v, rtol=1e-12, atol=1e-9)
@@ -300,8 +300,8 @@ def test_conversion_guards(tmp_path):
     write_binary(path, _lattice_ics(9))
     # the box of 32000 kpc/h read as Mpc/h holds the sphere; read as 1e-3 kpc/h it does not
     with pytest.raises(ValueError, match="length_unit_kpc_over_h"):
-        gadget.ics_from_gadget(path, length_unit_kpc_over_h=1e-3)
+        gadget_ics.ics_from_gadget(path, length_unit_kpc_over_h=1e-3)
     lcdm = tmp_path / "lcdm.dat"
     write_binary(lcdm, _lattice_ics(9), omega0=0.3)
     with pytest.raises(ValueError, match="Einstein-de Sitter"):
-        gadget.ics_from_gadget(lcdm)
+        gadget_ics.ics_from_gadget(lcdm)

@@ -1,10 +1,9 @@
-"""Readers for external initial conditions: GADGET-2 binary (SnapFormat 1 and 2) and GADGET/SWIFT HDF5.
+"""Readers (and a writer) of GADGET-2 binary files (SnapFormat 1 and 2) and GADGET/SWIFT HDF5.
 
-:func:`read_gadget_binary` and :func:`read_gadget_hdf5` return the file contents in the file's
-own units (:class:`GadgetSnapshot`); :func:`ics_from_gadget` turns a cosmological IC file into
-disph :class:`~disph.ics.santa_barbara.InitialConditions` the way the seed paper set up its
-runs (physics.md §8.3-8.4): sphere cut about the box centre, physical coordinates with the
-Hubble flow, optional split of each DM particle into DM + gas.
+:func:`read_gadget_binary`, :func:`read_gadget_hdf5` and :func:`read_gadget` return the file
+contents in the file's own units (:class:`GadgetSnapshot`); the conversion of cosmological
+IC files to disph initial conditions is :func:`disph.io.gadget_ics.ics_from_gadget`.
+:func:`write_gadget_binary` writes a GADGET-2 binary IC set (for exchange and tests).
 
 Binary files
     Fortran-style records (int32 byte count, payload, the same count again).  Format 1 is the
@@ -14,48 +13,17 @@ Binary files
     record); positions/velocities/masses may be float32 or float64 and IDs 4 or 8 bytes (found
     from the block sizes).  Multi-file sets ``prefix.0``, ``prefix.1`` ... are read when the
     header's num_files > 1 (pass ``prefix`` or ``prefix.0``).
-
-Unit and h-scaling conversions (:func:`ics_from_gadget`)
-    GADGET cosmological ICs store comoving positions and the box in ``length_unit / h``
-    (default unit 1 kpc, i.e. kpc/h), masses in ``mass_unit / h`` (default 1e10 Msun/h),
-    velocities as v_pec / sqrt(a) in ``velocity_unit`` (default 1 km/s) and the specific
-    internal energy u (physical) in velocity_unit^2.  The conversion to disph's physical ASTRO
-    units is
-
-    * comoving x [kpc] = x_file * length_unit_kpc_over_h / h (no /h if ``h_factors=False``);
-    * physical r [kpc] = a (x - x_centre), centre = box centre;
-    * peculiar v [km/s] = sqrt(a) v_file velocity_unit_kms (no sqrt(a) if ``sqrt_a_velocities=False``);
-    * physical velocity = H(a) r + v_pec with the EdS H(a) = 0.1 h a^-3/2 km/s/kpc;
-    * m [Msun] = m_file * mass_unit_msun_over_h / h;  u [(km/s)^2] = u_file velocity_unit_kms^2.
-
-    SWIFT-style ICs are h-free with plain peculiar velocities: pass ``h_factors=False,
-    sqrt_a_velocities=False``.  For HDF5 files with a /Units group (SWIFT or GADGET attribute
-    names) the unit values are taken from the file unless given.  A sphere larger than half the
-    converted box raises an error that suggests checking the length unit (files with
-    BoxSize = 32 are in Mpc/h: ``length_unit_kpc_over_h=1000``).
 """
 
 from __future__ import annotations
 
-import math
 import os
 import struct
-import warnings
 from dataclasses import dataclass, field
 
 import h5py
 import numpy as np
 
-from disph import constants
-from disph.ics import cosmology
-from disph.ics.santa_barbara import (
-    InitialConditions,
-    cut_sphere,
-    default_softening,
-    physical_from_comoving,
-    split_into_gas_and_dm,
-)
-from disph.units import ASTRO_UNITS
 
 N_TYPES = 6
 
@@ -522,205 +490,85 @@ def read_gadget_hdf5(path) -> GadgetSnapshot:
     return GadgetSnapshot(header=header, particles=merged, files=files, units=units)
 
 
+def first_file(path_or_prefix) -> str | None:
+    """The file itself, or the first file ``prefix.0`` / ``prefix.0.hdf5`` of a multi-file set; None if none exists."""
+    path = os.fspath(path_or_prefix)
+    return next((c for c in (path, f"{path}.0", f"{path}.0.hdf5") if os.path.isfile(c)), None)
+
+
 def read_gadget(path_or_prefix) -> GadgetSnapshot:
     """Read a GADGET/SWIFT file of either kind (HDF5 is recognised by its signature)."""
-    path = os.fspath(path_or_prefix)
-    candidates = [path, f"{path}.0", f"{path}.0.hdf5"]
-    existing = next((c for c in candidates if os.path.isfile(c)), None)
+    existing = first_file(path_or_prefix)
     if existing is None:
-        raise FileNotFoundError(f"GADGET file {path} not found")
+        raise FileNotFoundError(f"GADGET file {os.fspath(path_or_prefix)} not found")
     if h5py.is_hdf5(existing):
         return read_gadget_hdf5(existing)
     return read_gadget_binary(existing)
 
 
 # --------------------------------------------------------------------------------------
-# Conversion to disph initial conditions
+# Binary writer
 # --------------------------------------------------------------------------------------
 
 
-def ics_from_gadget(
-    source,
-    *,
-    h: float = 0.5,
-    length_unit_kpc_over_h: float | None = None,
-    mass_unit_msun_over_h: float | None = None,
-    velocity_unit_kms: float | None = None,
-    h_factors: bool = True,
-    sqrt_a_velocities: bool = True,
-    redshift: float | None = None,
-    sphere_radius_mpc: float | None = 32.0,
-    dm_fraction: float = 0.9,
-    split_dm_into_gas: bool | None = None,
-    initial_temperature: float = 100.0,
-    mean_molecular_weight: float = 0.59,
-    softening_dm: float | None = None,
-    softening_gas: float | None = None,
-) -> InitialConditions:
-    """Convert cosmological GADGET/SWIFT ICs to disph InitialConditions (see the module docstring).
+def _fortran_record(payload: bytes) -> bytes:
+    marker = struct.pack("<i", len(payload))
+    return marker + payload + marker
 
-    ``source``: a path/prefix or a :class:`GadgetSnapshot`.  Unit arguments left as None are taken
-    from the file's /Units group (HDF5) or else GADGET's defaults (1 kpc/h, 1e10 Msun/h, 1 km/s).
-    ``redshift`` overrides the header.  ``sphere_radius_mpc`` (comoving) cuts the seed's sphere
-    about the box centre; None keeps every particle (still centred on the box centre).
-    Particles of types 1-5 become DM.  If the file has no gas (type 0) and
-    ``split_dm_into_gas`` is not False, every DM particle is split into DM (``dm_fraction`` of the
-    mass) and gas at the same place (gas id = DM id + the largest DM id), with
-    u from ``initial_temperature`` and ``mean_molecular_weight``.  Softenings default to the seed's
-    Table 1 scaled with the mean spacing of the DM lattice, N_eff = N_DM^(1/3).
+
+def write_gadget_binary(path, particles: dict, *, time: float, redshift: float, box_size: float,
+                        omega_m: float = 1.0, omega_lambda: float = 0.0, hubble_param: float = 0.5,
+                        snap_format: int = 1, num_files: int = 1) -> list[str]:
+    """Write a GADGET-2 binary IC set (little-endian, float64, 8-byte IDs) in the file's units.
+
+    ``particles[type]`` (type 0 gas, 1-5 collisionless) maps positions (N, 3), velocities
+    (N, 3), ids, masses and, for gas, internal_energy to arrays, in the units the reader will
+    be told (GADGET's: comoving kpc/h, km/s / sqrt(a), 1e10 Msun/h, (km/s)^2).  Constant
+    masses go to the header's mass table, others to the MASS block.  ``snap_format`` 1 or 2;
+    ``num_files`` > 1 writes ``path.0`` ... ``path.{num_files-1}`` with the particles split
+    evenly.  Each file is written to a temporary name and renamed.  Returns the file names.
     """
-    data = source if isinstance(source, GadgetSnapshot) else read_gadget(source)
-    name = data.files[0] if data.files else "<GadgetSnapshot>"
-    header = data.header
-    if header.get("flag_entropy_ics", 0):
-        raise ValueError(f"{name}: Flag_Entropy_ICs is set (gas carries entropy, not u); not supported")
-    if not h > 0:
-        raise ValueError(f"h must be > 0, got {h}")
-    if header.get("hubble_param", 0.0) > 0 and not math.isclose(header["hubble_param"], h, rel_tol=1e-6):
-        warnings.warn(f"{name}: header HubbleParam = {header['hubble_param']} but h = {h} is used", stacklevel=2)
-    omega_m_file, omega_lambda_file = header.get("omega_m", 0.0), header.get("omega_lambda", 0.0)
-    if (omega_m_file > 0 and not math.isclose(omega_m_file, 1.0, rel_tol=1e-3)) or abs(omega_lambda_file) > 1e-3:
-        raise ValueError(
-            f"{name}: header Omega0 = {omega_m_file}, OmegaLambda = {omega_lambda_file}; only Einstein-de Sitter "
-            "(Omega_m = 1, Omega_Lambda = 0) ICs are supported (the Hubble flow and cosmic time assume it)"
-        )
-    units = data.units or {}
-    if length_unit_kpc_over_h is None:
-        length_unit_kpc_over_h = units.get("length_cgs", constants.KILOPARSEC_CGS) / constants.KILOPARSEC_CGS
-    if mass_unit_msun_over_h is None:
-        mass_unit_msun_over_h = units.get("mass_cgs", 1e10 * constants.SOLAR_MASS_CGS) / constants.SOLAR_MASS_CGS
-    if velocity_unit_kms is None:
-        velocity_unit_kms = units.get("velocity_cgs", constants.KM_PER_S_CGS) / constants.KM_PER_S_CGS
-    h_divisor = h if h_factors else 1.0
-    length_kpc = length_unit_kpc_over_h / h_divisor
-    mass_msun = mass_unit_msun_over_h / h_divisor
-
-    if redshift is None:
-        redshift = header.get("redshift")
-        if redshift is None:
-            if not header.get("time", 0.0) > 0:
-                raise ValueError(f"{name}: neither Redshift nor a positive Time (= a) in the header; pass redshift=")
-            redshift = 1.0 / header["time"] - 1.0
-    if not redshift > 0:
-        raise ValueError(f"{name}: redshift {redshift} is not > 0; cosmological ICs are expected")
-    a = 1.0 / (1.0 + redshift)
-    velocity_factor = velocity_unit_kms * (math.sqrt(a) if sqrt_a_velocities else 1.0)
-
-    box_mpc = header["box_size"] * length_kpc / 1000.0
-    if not box_mpc > 0:
-        raise ValueError(f"{name}: BoxSize {header['box_size']} is not > 0")
-    radius = math.inf if sphere_radius_mpc is None else float(sphere_radius_mpc)
-    if sphere_radius_mpc is not None and radius > box_mpc / 2.0 * (1 + 1e-12):
-        raise ValueError(
-            f"{name}: the sphere of {radius} Mpc does not fit in the box of {box_mpc:g} comoving Mpc "
-            f"(BoxSize {header['box_size']} x {length_unit_kpc_over_h} kpc{'/h' if h_factors else ''}); "
-            "check length_unit_kpc_over_h (1 for kpc/h files, 1000 for Mpc/h)"
-        )
-
-    def convert(ptypes):
-        arrays = [data.particles[t] for t in ptypes if t in data.particles]
-        if not arrays:
-            return None
-        positions = np.concatenate([d["positions"] for d in arrays]) * (length_kpc / 1000.0)
-        if math.isfinite(radius):
-            mask, offsets = cut_sphere(positions, box_mpc, radius)
-        else:
-            mask = np.ones(len(positions), dtype=bool)
-            offsets = positions - box_mpc / 2.0
-            offsets -= box_mpc * np.round(offsets / box_mpc)
-        vpec = np.concatenate([d["velocities"] for d in arrays])[mask] * velocity_factor
-        r, v = physical_from_comoving(offsets, vpec, a, h)
-        out = {
-            "positions": r,
-            "velocities": v,
-            "masses": np.concatenate([d["masses"] for d in arrays])[mask] * mass_msun,
-            "ids": np.concatenate([d["ids"] for d in arrays])[mask],
-            "n_all": sum(len(d["ids"]) for d in arrays),
-        }
-        if "internal_energy" in arrays[0]:
-            out["internal_energy"] = np.concatenate([d["internal_energy"] for d in arrays])[mask] * velocity_unit_kms**2
-        return out
-
-    dm = convert(range(1, N_TYPES + 1))
-    gas = convert([0])
-    if dm is None:
-        raise ValueError(f"{name}: no collisionless (type 1-5) particles")
-    n_eff = max(round(dm["n_all"] ** (1.0 / 3.0)), 1)
-    eps_dm_default, eps_gas_default = default_softening(n_eff)
-    eps_dm = eps_dm_default if softening_dm is None else float(softening_dm)
-    eps_gas = eps_gas_default if softening_gas is None else float(softening_gas)
-    mu = float(mean_molecular_weight)
-    u_default = float(initial_temperature) / ASTRO_UNITS.temperature_per_specific_energy(mu)
-
-    if gas is None and split_dm_into_gas is not False:
-        if not 0.0 < dm_fraction < 1.0:
-            raise ValueError(f"dm_fraction must lie in (0, 1), got {dm_fraction}")
-        offset = int(data.particles[1]["ids"].max()) if 1 in data.particles else int(dm["ids"].max())
-        offset = max(offset, int(dm["ids"].max()))
-        fields = split_into_gas_and_dm(
-            dm["positions"],
-            dm["velocities"],
-            dm["masses"],
-            dm["ids"],
-            n_lattice=offset,
-            dm_fraction=dm_fraction,
-            internal_energy=u_default,
-            mean_molecular_weight=mu,
-            softening_dm=eps_dm,
-            softening_gas=eps_gas,
-        )
-        omega_b_fraction = 1.0 - dm_fraction
-    else:
-        if gas is None:
-            gas = {
-                "positions": np.zeros((0, 3)),
-                "velocities": np.zeros((0, 3)),
-                "masses": np.zeros(0),
-                "ids": np.zeros(0, dtype=np.int64),
-            }
-        n_gas = len(gas["masses"])
-        u = gas.get("internal_energy", np.full(n_gas, u_default))
-        fields = {
-            "gas_positions": gas["positions"],
-            "gas_velocities": gas["velocities"],
-            "gas_masses": gas["masses"],
-            "gas_internal_energy": u,
-            "gas_ids": gas["ids"].astype(np.int64),
-            "gas_softening": np.full(n_gas, eps_gas),
-            "gas_mean_molecular_weight": np.full(n_gas, mu),
-            "dm_positions": dm["positions"],
-            "dm_velocities": dm["velocities"],
-            "dm_masses": dm["masses"],
-            "dm_ids": dm["ids"].astype(np.int64),
-            "dm_softening": np.full(len(dm["masses"]), eps_dm),
-        }
-        total = fields["gas_masses"].sum() + fields["dm_masses"].sum()
-        omega_b_fraction = float(fields["gas_masses"].sum() / total) if total > 0 else 0.0
-    omega_m = 1.0
-    parameters = {
-        "generator": "disph.io.gadget.ics_from_gadget",
-        "source_files": ",".join(data.files),
-        "source_format": header.get("format", "?"),
-        "length_unit_kpc_over_h": length_unit_kpc_over_h,
-        "mass_unit_msun_over_h": mass_unit_msun_over_h,
-        "velocity_unit_kms": velocity_unit_kms,
-        "h_factors": h_factors,
-        "sqrt_a_velocities": sqrt_a_velocities,
-        "box_comoving_mpc": box_mpc,
-        "sphere_radius_mpc": "none" if sphere_radius_mpc is None else radius,
-        "softening_dm_kpc": eps_dm,
-        "softening_gas_kpc": eps_gas,
-        "coordinates": "physical kpc relative to the box centre; velocities include the Hubble flow",
-    }
-    return InitialConditions(
-        **fields,
-        redshift=float(redshift),
-        time=float(cosmology.cosmic_time(redshift, h)),
-        scale_factor=a,
-        h=h,
-        Omega_m=float(omega_m),
-        Omega_b=float(omega_m) * omega_b_fraction,
-        seed=None,
-        grid_size=n_eff if round(n_eff**3) == dm["n_all"] else None,
-        parameters=parameters,
-    )
+    if snap_format not in (1, 2):
+        raise ValueError(f"snap_format must be 1 or 2, got {snap_format!r}")
+    if not isinstance(num_files, int) or num_files < 1:
+        raise ValueError(f"num_files must be an integer >= 1, got {num_files!r}")
+    types = sorted(particles)
+    if any(t not in range(N_TYPES) for t in types):
+        raise ValueError(f"particle types must lie in 0..{N_TYPES - 1}, got {types}")
+    totals = np.zeros(N_TYPES, dtype=np.int64)
+    mass_table = np.zeros(N_TYPES)
+    for t in types:
+        masses = np.asarray(particles[t]["masses"], dtype=float)
+        totals[t] = masses.size
+        if masses.size and np.all(masses == masses[0]):
+            mass_table[t] = masses[0]
+    path = os.fspath(path)
+    names = [path] if num_files == 1 else [f"{path}.{k}" for k in range(num_files)]
+    pieces = {t: np.array_split(np.arange(totals[t]), num_files) for t in types}
+    for k, name in enumerate(names):
+        part = {t: {f: np.asarray(v)[pieces[t][k]] for f, v in particles[t].items()} for t in types}
+        header = np.zeros(1, dtype=gadget_header_dtype("<"))
+        header["npart"] = [len(part[t]["masses"]) if t in part else 0 for t in range(N_TYPES)]
+        header["massarr"] = mass_table
+        header["time"], header["redshift"], header["BoxSize"] = time, redshift, box_size
+        header["npartTotal"] = totals & 0xFFFFFFFF
+        header["npartTotalHighWord"] = totals >> 32
+        header["num_files"] = num_files
+        header["Omega0"], header["OmegaLambda"], header["HubbleParam"] = omega_m, omega_lambda, hubble_param
+        blocks = [("HEAD", header.tobytes())]
+        for block, field_name in (("POS ", "positions"), ("VEL ", "velocities")):
+            blocks.append((block, np.concatenate([part[t][field_name] for t in types]).astype("<f8").tobytes()))
+        blocks.append(("ID  ", np.concatenate([part[t]["ids"] for t in types]).astype("<u8").tobytes()))
+        variable = [t for t in types if mass_table[t] == 0]
+        if variable:
+            blocks.append(("MASS", np.concatenate([part[t]["masses"] for t in variable]).astype("<f8").tobytes()))
+        if 0 in part:
+            blocks.append(("U   ", np.asarray(part[0]["internal_energy"]).astype("<f8").tobytes()))
+        tmp = name + ".tmp"
+        with open(tmp, "wb") as handle:
+            for block, payload in blocks:
+                if snap_format == 2:
+                    handle.write(_fortran_record(block.encode() + struct.pack("<i", len(payload) + 8)))
+                handle.write(_fortran_record(payload))
+        os.replace(tmp, name)
+    return names

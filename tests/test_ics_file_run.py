@@ -1,0 +1,122 @@
+"""`--ics FILE`: Santa Barbara ICs written as a GADGET binary file (comoving kpc/h, v/sqrt(a),
+1e10 Msun/h) and read back run to the same state as the built-in path."""
+
+import dataclasses
+import json
+import math
+
+import h5py
+import numpy as np
+import pytest
+
+from disph.cli import main
+from disph.cosmological_run import SantaBarbaraConfig, initial_conditions_for, run_santa_barbara
+from disph.ics import cosmology
+from disph.ics.santa_barbara import default_softening
+from disph.io.gadget import write_gadget_binary
+from disph.io.initial_conditions import detect_format, load_initial_conditions
+from disph.io.snapshot import write_initial_conditions
+
+H = 0.5
+BOX_KPC = 64000.0  # comoving
+Z_END = 10.0  # 264 steps from z = 63 at 2 x 16^3
+
+
+def _to_gadget(ics):
+    """Physical kpc, km/s (with the Hubble flow), Msun about the centre -> GADGET comoving units."""
+    a = ics.scale_factor
+    hubble = float(cosmology.hubble(a, H))  # km/s/kpc
+
+    def species(x, v, m, ids):
+        return {"positions": (x / a + BOX_KPC / 2) * H, "velocities": (v - hubble * x) / math.sqrt(a),
+                "masses": m * H / 1e10, "ids": ids}
+
+    gas = species(ics.gas_positions, ics.gas_velocities, ics.gas_masses, ics.gas_ids)
+    gas["internal_energy"] = ics.gas_internal_energy
+    dm = species(ics.dm_positions, ics.dm_velocities, ics.dm_masses, ics.dm_ids)
+    return {0: gas, 1: dm}
+
+
+@pytest.fixture(scope="module")
+def builtin():
+    config = SantaBarbaraConfig(grid_size=16, scheme="disph")
+    ics, config = initial_conditions_for(config)
+    return ics, config
+
+
+@pytest.mark.parametrize("snap_format,num_files", [(1, 1), (2, 3)])
+def test_gadget_binary_round_trip_of_the_builtin_ics(builtin, tmp_path, snap_format, num_files):
+    ics, _ = builtin
+    path = tmp_path / "sb16.gadget"
+    files = write_gadget_binary(path, _to_gadget(ics), time=ics.scale_factor, redshift=ics.redshift,
+                                box_size=BOX_KPC * H, hubble_param=H, snap_format=snap_format, num_files=num_files)
+    assert len(files) == num_files and detect_format(files[0]) == "gadget-binary"
+    read = load_initial_conditions(path, sphere_radius_mpc=None)  # the file holds the sphere already
+    assert read.redshift == ics.redshift and read.n_gas == ics.n_gas and read.n_dm == ics.n_dm
+    for name in ("gas_ids", "dm_ids", "gas_internal_energy"):
+        assert np.array_equal(getattr(read, name), getattr(ics, name)), name
+    # float64 round trip through comoving kpc/h: a few ulp of the largest value
+    for name in ("gas_positions", "dm_positions", "gas_velocities", "dm_velocities", "gas_masses", "dm_masses"):
+        want, got = getattr(ics, name), getattr(read, name)
+        assert np.max(np.abs(got - want)) <= 1e-14 * np.max(np.abs(want)), name
+
+
+def _final_state(folder):
+    with h5py.File(folder / "checkpoint.hdf5", "r") as f:
+        out = {}
+        for group in ("gas", "dm"):
+            order = np.argsort(f[group]["ids"][...])
+            for name in ("positions", "velocities", "internal_energy", "density", "time_bin"):
+                if name in f[group]:
+                    out[f"{group}/{name}"] = f[group][name][...][order]
+        return out
+
+
+def test_run_from_gadget_file_matches_builtin_run(builtin, tmp_path):
+    ics, _ = builtin
+    path = tmp_path / "sb16.gadget"
+    write_gadget_binary(path, _to_gadget(ics), time=ics.scale_factor, redshift=ics.redshift, box_size=BOX_KPC * H,
+                        hubble_param=H)
+    eps_dm, eps_gas = default_softening(16)
+    base = SantaBarbaraConfig(grid_size=16, scheme="disph", output_redshifts=[40.0], z_end=Z_END)
+    straight = run_santa_barbara(dataclasses.replace(base, output=str(tmp_path / "builtin")), progress=False)
+    # through the command line, as a user would: units are GADGET's defaults (kpc/h, 1e10 Msun/h, v/sqrt(a))
+    params = tmp_path / "sb.toml"
+    params.write_text(f"[santa_barbara]\nz_end = {Z_END}\noutput_redshifts = [40.0]\nsoftening_dm = {eps_dm}\n"
+                      f"softening_gas = {eps_gas}\n[initial_conditions]\nsphere_radius_mpc = 'none'\n")
+    assert main(["santa-barbara", "--ics", str(path), "--params", str(params), "--schemes", "disph", "--output",
+                 str(tmp_path / "file"), "--no-analysis", "--quiet"]) == 0
+    expected, got = _final_state(straight), _final_state(tmp_path / "file" / "disph")
+    steps = [json.loads((folder / "run.json").read_text())["steps"] for folder in (straight, tmp_path / "file" / "disph")]
+    assert steps[0] == steps[1] >= 200
+    assert sorted(expected) == sorted(got)
+    # Not bitwise: the GADGET units (x/a + centre in kpc/h, v - H r) round 14 % of the IC coordinates
+    # by one ulp (2e-16 of the largest).  The same time bins everywhere (exact) and differences
+    # of round-off size after the run (measured: <= 5e-15 at z = 10, 264 steps) show the two
+    # paths integrate the same system; a different step or bin anywhere would differ by >~ 1e-6.
+    for name, want in expected.items():
+        if name.endswith("time_bin"):
+            assert np.array_equal(got[name], want), name
+            continue
+        scale = np.max(np.abs(want))
+        assert np.max(np.abs(got[name] - want)) <= 1e-11 * scale, (name, np.max(np.abs(got[name] - want)) / scale)
+
+
+def test_disph_ic_file_runs_and_bad_files_are_named(builtin, tmp_path, capsys):
+    ics, _ = builtin
+    path = write_initial_conditions(tmp_path / "sb16.hdf5", ics)
+    assert detect_format(path) == "disph"
+    read = load_initial_conditions(path)
+    assert np.array_equal(read.gas_positions, ics.gas_positions)
+    assert main(["run", "--ics", str(path), "--output", str(tmp_path / "run"), "--quiet", "--set",
+                 "initial_conditions.z_end=62.0", "--set", "initial_conditions.output_redshifts=[62.0]"]) == 0
+    with h5py.File(tmp_path / "run" / "snapshot_0000.hdf5", "r") as f:
+        assert abs(float(np.ravel(f["Header"].attrs["Redshift"])[0]) - 62.0) < 1e-9
+    truncated = tmp_path / "cut.gadget"
+    write_gadget_binary(truncated, _to_gadget(ics), time=ics.scale_factor, redshift=ics.redshift,
+                        box_size=BOX_KPC * H)
+    truncated.write_bytes(truncated.read_bytes()[:5000])
+    capsys.readouterr()
+    assert main(["run", "--ics", str(truncated), "--output", str(tmp_path / "bad"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert str(truncated) in err and "truncated" in err and err.count("\n") == 1
