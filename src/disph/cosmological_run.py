@@ -26,6 +26,7 @@ from .io.checkpoint import load_checkpoint, save_checkpoint
 from .io.snapshot import write_snapshot
 from .neighbours import NeighbourSettings
 from .particles import make_dark_matter, make_gas
+from .progress import ProgressBar
 from .simulation import Simulation, TimeSettings
 from .units import ASTRO_UNITS
 
@@ -295,12 +296,9 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
     previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     bar = None
     if progress:
-        from tqdm import tqdm
-
-        z0 = float(cosmology.redshift_of_time(sim.time, h))
-        bar = tqdm(total=round(z0 - config.z_end, 4), unit="dz", bar_format="{l_bar}{bar}| {postfix} [{elapsed}<{remaining}]")
+        t_first = sim.history[0].time if sim.history else sim.time
+        bar = ProgressBar(t_first, t_end, lambda t: cosmology.redshift_of_time(t, h), sim.history)
     last_checkpoint = _time.perf_counter()
-    wall_start = _time.perf_counter()
 
     def write_checkpoint(s: Simulation) -> None:
         nonlocal last_checkpoint
@@ -311,11 +309,8 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
         pass
 
     def on_step(s: Simulation) -> None:
-        z = float(cosmology.redshift_of_time(s.time, h))
         if bar is not None:
-            bar.n = round(bar.total - (z - config.z_end), 4)
-            rate = s.step_count / max(_time.perf_counter() - wall_start, 1e-9)
-            bar.set_postfix_str(f"z={z:.3f} step {s.step_count} ({rate:.1f}/s)")
+            bar.update(s.time, s.history[-1].wall_seconds)
         due = _time.perf_counter() - last_checkpoint > 60.0 * config.checkpoint_minutes
         if due or stop["signal"] is not None:
             write_checkpoint(s)
