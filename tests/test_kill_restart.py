@@ -95,3 +95,27 @@ def test_sigkill_then_sigterm_then_restart_matches_uninterrupted_run(tmp_path):
     assert sorted(expected) == sorted(got)
     for name, array in expected.items():
         assert np.array_equal(array, got[name]), name
+
+
+def test_checkpoint_at_every_snapshot_and_on_the_wall_clock(tmp_path, monkeypatch):
+    from disph import cosmological_run
+    from disph.cosmological_run import SantaBarbaraConfig, run_santa_barbara
+
+    saved = []
+    real = cosmological_run.save_checkpoint
+
+    def recording(path, sim, metadata=None):
+        saved.append((sim.step_count, sim.segment is None, len(list(Path(path).parent.glob("snapshot_*.hdf5")))))
+        return real(path, sim, metadata)
+
+    monkeypatch.setattr(cosmological_run, "save_checkpoint", recording)
+    config = SantaBarbaraConfig(grid_size=16, output=str(tmp_path / "a"), z_end=56.0, output_redshifts=[60.0, 56.0])
+    assert SantaBarbaraConfig().checkpoint_minutes <= 10.0
+    run_santa_barbara(config, progress=False)
+    # one after each snapshot (between segments, the snapshot already on disk), one at the end, nothing else
+    assert [(between, n) for _, between, n in saved] == [(True, 1), (True, 2), (True, 2)]
+    saved.clear()
+    run_santa_barbara(SantaBarbaraConfig(**{**config.__dict__, "output": str(tmp_path / "b"),
+                                            "checkpoint_minutes": 1e-9}), progress=False)
+    steps = [s for s, _, _ in saved]
+    assert len(saved) > 10 and steps == sorted(steps)  # a checkpoint after every step: the cadence is reached

@@ -7,6 +7,10 @@
     disph run --params run.toml     the same from a parameter file (keys: disph.config)
     disph warmup                    compile (and cache) every numba kernel ahead of time
     disph ics santa-barbara -o f    Santa Barbara initial conditions
+    disph santa-barbara --ics FILE  the main job from an IC file (disph, GADGET binary/HDF5, SWIFT)
+
+Exit status: 0 done, 1 nothing could be analysed, 2 bad input (one line on stderr),
+128 + N stopped by signal N after writing a checkpoint.
 """
 
 from __future__ import annotations
@@ -28,6 +32,10 @@ examples:
   disph run square --scheme disph --set time.t_end=2.0 --set output.snapshots=9
   disph run --params run.toml
   disph ics santa-barbara --grid-size 32 --seed 1 -o sb32.hdf5
+  disph santa-barbara --ics sb32.hdf5 --output sb32_file            # run an IC file
+  disph run --ics ics_gadget --length-unit-kpc-over-h 1000 --scheme disph --output g   # GADGET, Mpc/h
+
+Exit status: 0 done, 2 bad input, 128+N stopped by signal N (checkpoint written; --restart continues).
 
 Snapshots are HDF5 in the SWIFT layout (readable by swiftsimio, pynbody, yt).
 Smoothing lengths in disph are kernel support radii H; files store h = H/gamma_K.
@@ -118,6 +126,7 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                      help="override one parameter, e.g. --set viscosity.alpha_min=0.05")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--restart", action="store_true", help="continue an --ics run from its checkpoint")
     _add_ics_arguments(run)
 
     demo = sub.add_parser("demo", help="the built-in default comparison of SSPH and DISPH")
@@ -201,13 +210,15 @@ def _cmd_run(args) -> int:
         params.initial_conditions = dataclasses.replace(params.initial_conditions, **ics_options,
                                                         **({"file": args.ics} if args.ics else {}))
     if params.initial_conditions.file is not None:
-        return _run_ics_file(params, progress=not args.quiet)
+        return _run_ics_file(params, progress=not args.quiet, restart=args.restart)
+    if args.restart:
+        raise ValueError("--restart: built-in problems run in one go; it continues --ics runs only")
     out = run_problem(params, progress=not args.quiet)
     print(f"wrote {out}")
     return 0
 
 
-def _run_ics_file(params, progress: bool) -> int:
+def _run_ics_file(params, progress: bool, restart: bool = False) -> int:
     """``disph run --ics FILE``: the file's particles from its redshift to z_end, vacuum boundary, tree gravity."""
     from .cosmological_run import RunInterrupted, SantaBarbaraConfig, run_santa_barbara
 
@@ -222,7 +233,7 @@ def _run_ics_file(params, progress: bool) -> int:
         z_end=ic.z_end, output_redshifts=ic.output_redshifts, ics=ic.file, ics_options=ic.reader_options(),
     )
     try:
-        out = run_santa_barbara(config, progress=progress)
+        out = run_santa_barbara(config, progress=progress, restart=restart)
     except RunInterrupted as stop:
         print(f"disph run: {stop}", file=sys.stderr)
         return stop.exit_status
