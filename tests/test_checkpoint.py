@@ -36,7 +36,7 @@ def test_restart_is_bit_identical(tmp_path):
 
 def test_restart_from_a_synchronised_time_is_bit_identical(tmp_path):
     """A checkpoint written between segments (at a snapshot) resumes with the limiter's lists rebuilt."""
-    straight, problem = make_sim()
+    straight, _ = make_sim()
     straight.run(0.004, [0.002], max_steps=60)
 
     first, _ = make_sim()

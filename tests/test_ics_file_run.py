@@ -10,7 +10,11 @@ import numpy as np
 import pytest
 
 from disph.cli import main
-from disph.cosmological_run import SantaBarbaraConfig, initial_conditions_for, run_santa_barbara
+from disph.cosmological_run import (
+    SantaBarbaraConfig,
+    initial_conditions_for,
+    run_santa_barbara,
+)
 from disph.ics import cosmology
 from disph.ics.santa_barbara import default_softening
 from disph.io.gadget import write_gadget_binary

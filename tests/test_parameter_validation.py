@@ -7,7 +7,14 @@ import math
 import pytest
 
 from disph.cli import main
-from disph.config import _SECTIONS, PARAMETER_SPECS, ParameterError, Spec, check_value, parameters_from_dict
+from disph.config import (
+    _SECTIONS,
+    PARAMETER_SPECS,
+    ParameterError,
+    Spec,
+    check_value,
+    parameters_from_dict,
+)
 from disph.cosmological_run import SantaBarbaraConfig
 
 

@@ -68,7 +68,6 @@ from .hydro.conductivity import ConductivityParams
 from .hydro.viscosity import ViscosityParams
 from .neighbours import NeighbourSettings
 
-
 # --------------------------------------------------------------------------------------
 # What every key may hold: type, unit, range.  One table per TOML table.
 # --------------------------------------------------------------------------------------

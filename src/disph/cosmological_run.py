@@ -107,7 +107,7 @@ class SantaBarbaraConfig:
         return self.scheme
 
 
-def _check_config_values(config: "SantaBarbaraConfig") -> None:
+def _check_config_values(config: SantaBarbaraConfig) -> None:
     """Type and range of every field that has a spec in :data:`disph.config.PARAMETER_SPECS`."""
     from .config import PARAMETER_SPECS, check_table
 

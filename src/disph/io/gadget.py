@@ -24,7 +24,6 @@ from dataclasses import dataclass, field
 import h5py
 import numpy as np
 
-
 N_TYPES = 6
 
 _HEADER_FIELDS = [
