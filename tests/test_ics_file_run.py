@@ -124,3 +124,41 @@ def test_disph_ic_file_runs_and_bad_files_are_named(builtin, tmp_path, capsys):
     assert main(["run", "--ics", str(truncated), "--output", str(tmp_path / "bad"), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert str(truncated) in err and "truncated" in err and err.count("\n") == 1
+
+
+def test_swift_style_hdf5_ics_round_trip(builtin, tmp_path):
+    """h-free comoving kpc, peculiar km/s, Msun, with the units in /Units (SWIFT's attribute names)."""
+    from disph import constants
+
+    ics, _ = builtin
+    a = ics.scale_factor
+    hubble = float(cosmology.hubble(a, H))
+    path = tmp_path / "swift_ics.hdf5"
+    with h5py.File(path, "w") as f:
+        header = f.create_group("Header")
+        counts = np.array([ics.n_gas, ics.n_dm, 0, 0, 0, 0])
+        for name, value in (("NumPart_ThisFile", counts), ("NumPart_Total", counts), ("MassTable", np.zeros(6)),
+                            ("BoxSize", [BOX_KPC] * 3), ("Time", [a]), ("Redshift", [ics.redshift]),
+                            ("NumFilesPerSnapshot", [1])):
+            header.attrs[name] = value
+        units = f.create_group("Units")
+        units.attrs["Unit length in cgs (U_L)"] = [constants.KILOPARSEC_CGS]
+        units.attrs["Unit mass in cgs (U_M)"] = [constants.SOLAR_MASS_CGS]
+        units.attrs["Unit time in cgs (U_t)"] = [constants.KILOPARSEC_CGS / constants.KM_PER_S_CGS]
+        for ptype, prefix in ((0, "gas"), (1, "dm")):
+            group = f.create_group(f"PartType{ptype}")
+            x, v = getattr(ics, f"{prefix}_positions"), getattr(ics, f"{prefix}_velocities")
+            group["Coordinates"] = x / a + BOX_KPC / 2
+            group["Velocities"] = v - hubble * x
+            group["Masses"] = getattr(ics, f"{prefix}_masses")
+            group["ParticleIDs"] = getattr(ics, f"{prefix}_ids")
+            if ptype == 0:
+                group["InternalEnergies"] = ics.gas_internal_energy
+    assert detect_format(path) == "gadget-hdf5"
+    read = load_initial_conditions(path, h_factors=False, sqrt_a_velocities=False, sphere_radius_mpc=None)
+    assert read.n_gas == ics.n_gas and np.array_equal(read.dm_ids, ics.dm_ids)
+    for name in ("gas_positions", "dm_velocities", "gas_masses", "gas_internal_energy"):
+        want, got = getattr(ics, name), getattr(read, name)
+        assert np.max(np.abs(got - want)) <= 1e-14 * np.max(np.abs(want)), name
+    with pytest.raises(ValueError, match="format 'disph' requested"):
+        load_initial_conditions(path, format="disph")
