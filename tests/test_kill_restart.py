@@ -119,3 +119,21 @@ def test_checkpoint_at_every_snapshot_and_on_the_wall_clock(tmp_path, monkeypatc
                                             "checkpoint_minutes": 1e-9}), progress=False)
     steps = [s for s, _, _ in saved]
     assert len(saved) > 10 and steps == sorted(steps)  # a checkpoint after every step: the cadence is reached
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_builtin_problem_stops_on_signal_with_checkpoint_and_128_plus_signal(signum, tmp_path):
+    from disph.io.checkpoint import load_checkpoint
+
+    out = tmp_path / "square"
+    process = subprocess.Popen([sys.executable, "-m", "disph.cli", "run", "square", "--resolution", "16", "--t-end",
+                                "1000", "--output", str(out), "--quiet"], env=_env(), stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    _wait_for(out / "snapshot_0000.hdf5", process)
+    time.sleep(1.0)
+    process.send_signal(signum)
+    _out, err = process.communicate(timeout=120)
+    assert process.returncode == 128 + signum, err
+    assert err.count("\n") == 1 and signal.Signals(signum).name in err and "Traceback" not in err, err
+    sim, metadata = load_checkpoint(out / "checkpoint.hdf5")
+    assert 0 < sim.time < 1000 and metadata["parameters"]["problem"]["name"] == "square"

@@ -213,14 +213,21 @@ def _cmd_run(args) -> int:
         return _run_ics_file(params, progress=not args.quiet, restart=args.restart)
     if args.restart:
         raise ValueError("--restart: built-in problems run in one go; it continues --ics runs only")
-    out = run_problem(params, progress=not args.quiet)
+    from .interrupts import RunInterrupted
+
+    try:
+        out = run_problem(params, progress=not args.quiet)
+    except RunInterrupted as stop:
+        print(f"disph run: {stop}", file=sys.stderr)
+        return stop.exit_status
     print(f"wrote {out}")
     return 0
 
 
 def _run_ics_file(params, progress: bool, restart: bool = False) -> int:
     """``disph run --ics FILE``: the file's particles from its redshift to z_end, vacuum boundary, tree gravity."""
-    from .cosmological_run import RunInterrupted, SantaBarbaraConfig, run_santa_barbara
+    from .cosmological_run import SantaBarbaraConfig, run_santa_barbara
+    from .interrupts import RunInterrupted
 
     ic = params.initial_conditions
     conductivity = params.conductivity_params()
@@ -325,7 +332,8 @@ def _santa_barbara_configs(args):
 
 
 def _cmd_santa_barbara(args) -> int:
-    from .cosmological_run import RunInterrupted, run_santa_barbara
+    from .cosmological_run import run_santa_barbara
+    from .interrupts import RunInterrupted
 
     configs = _santa_barbara_configs(args)
     runs = []

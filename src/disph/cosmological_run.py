@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import signal
 import time as _time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +22,7 @@ from .hydro.viscosity import ViscosityParams
 from .ics import cosmology
 from .ics.santa_barbara import make_santa_barbara_ics
 from .io.checkpoint import load_checkpoint, save_checkpoint
+from .interrupts import RunInterrupted, SignalStop, StopRequest
 from .io.snapshot import write_snapshot
 from .neighbours import NeighbourSettings
 from .particles import make_dark_matter, make_gas
@@ -226,20 +226,6 @@ def _write_text_atomically(path: Path, text: str) -> None:
     tmp.replace(path)
 
 
-class RunInterrupted(Exception):
-    """A run stopped by SIGINT or SIGTERM after writing its checkpoint.
-
-    ``exit_status`` is 128 + the signal number, the convention shells and batch systems read.
-    """
-
-    def __init__(self, signum: int, checkpoint: Path):
-        self.signum = int(signum)
-        self.checkpoint = Path(checkpoint)
-        self.exit_status = 128 + self.signum
-        name = signal.Signals(self.signum).name
-        super().__init__(f"stopped by {name}; checkpoint {self.checkpoint} written, continue with --restart")
-
-
 def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart: bool = False,
                       max_steps: int | None = None) -> Path:
     """Run (or continue, with ``restart``) one Santa Barbara simulation; returns its output folder.
@@ -288,12 +274,6 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
         written.append(path)
         write_checkpoint(s)
 
-    stop = {"signal": None}
-
-    def handler(signum, _frame):
-        stop["signal"] = signum
-
-    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     bar = None
     if progress:
         t_first = sim.history[0].time if sim.history else sim.time
@@ -305,27 +285,23 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
         save_checkpoint(checkpoint, s, metadata)
         last_checkpoint = _time.perf_counter()
 
-    class Interrupted(Exception):
-        pass
-
     def on_step(s: Simulation) -> None:
         if bar is not None:
             bar.update(s.time, s.history[-1].wall_seconds)
         due = _time.perf_counter() - last_checkpoint > 60.0 * config.checkpoint_minutes
-        if due or stop["signal"] is not None:
+        if due or stop.requested:
             write_checkpoint(s)
-        if stop["signal"] is not None:
-            raise Interrupted
+        if stop.requested:
+            raise StopRequest
 
-    try:
-        finished = sim.run(t_end, segment_times, on_output=on_output, on_step=on_step, max_steps=max_steps)
-    except Interrupted:
-        finished = False
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
-        if bar is not None:
-            bar.close()
+    with SignalStop() as stop:
+        try:
+            finished = sim.run(t_end, segment_times, on_output=on_output, on_step=on_step, max_steps=max_steps)
+        except StopRequest:
+            finished = False
+        finally:
+            if bar is not None:
+                bar.close()
     save_checkpoint(checkpoint, sim, metadata)
     history = [dataclasses.asdict(r) for r in sim.history]
     _write_text_atomically(out / "run.json", json.dumps({
@@ -333,6 +309,6 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
         "wall_seconds": sum(r["wall_seconds"] for r in history), "wakeups": sim.wakeups,
         "snapshots": sorted(str(p.name) for p in out.glob("snapshot_*.hdf5")), "history": history,
     }, indent=1))
-    if stop["signal"] is not None and not finished:
-        raise RunInterrupted(stop["signal"], checkpoint)
+    if stop.requested and not finished:
+        raise RunInterrupted(stop.signum, checkpoint)
     return out

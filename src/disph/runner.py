@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -12,6 +13,8 @@ from . import __version__
 from .config import RunParameters
 from .hydro.engine import HydroConfig
 from .ics.problems import PROBLEMS, Problem
+from .interrupts import RunInterrupted, SignalStop, StopRequest
+from .io.checkpoint import save_checkpoint
 from .io.snapshot import write_snapshot
 from .simulation import Simulation, TimeSettings
 from .units import DIMENSIONLESS_UNITS
@@ -51,7 +54,10 @@ def gas_snapshot_fields(sim: Simulation) -> dict:
 
 
 def run_problem(params: RunParameters, progress: bool = True) -> Path:
-    """Run a built-in problem with ``params``; write snapshots and a JSON log; return the output folder."""
+    """Run a built-in problem with ``params``; write snapshots and a JSON log; return the output folder.
+
+    SIGINT/SIGTERM end the run after the current step with a checkpoint and :class:`RunInterrupted`.
+    """
     problem = make_problem(params)
     out = Path(params.output.directory)
     out.mkdir(parents=True, exist_ok=True)
@@ -97,15 +103,29 @@ def run_problem(params: RunParameters, progress: bool = True) -> Path:
             bar.n = s.time
             bar.set_postfix_str(f"step {s.step_count}")
 
+    def on_step_or_stop(s: Simulation) -> None:
+        on_step(s)
+        if stop.requested:
+            raise StopRequest
+
     wall = time.perf_counter()
-    sim.run(t_end, output_times=times, on_output=on_output, on_step=on_step)
-    if bar is not None:
-        bar.close()
+    with SignalStop() as stop:
+        try:
+            sim.run(t_end, output_times=times, on_output=on_output, on_step=on_step_or_stop)
+        except StopRequest:
+            pass
+        finally:
+            if bar is not None:
+                bar.close()
     history = [{"step": r.step, "time": r.time, "dt": r.dt, "kinetic": r.kinetic_energy, "thermal": r.thermal_energy,
                 "potential": r.potential_energy, "wall_s": r.wall_seconds} for r in sim.history]
     e0, e1 = sim.history[0].total_energy, sim.history[-1].total_energy
     summary = {"problem": problem.name, "scheme": config.scheme, "particles": len(sim.gas), "steps": sim.step_count,
                "wall_seconds": time.perf_counter() - wall, "relative_energy_error": abs(e1 - e0) / abs(e0),
                "code_version": __version__}
+    summary["finished"] = not stop.requested
     (out / "run.json").write_text(json.dumps({"summary": summary, "history": history}, indent=1))
+    if stop.requested:
+        checkpoint = save_checkpoint(out / "checkpoint.hdf5", sim, {"parameters": dataclasses.asdict(params)})
+        raise RunInterrupted(stop.signum, checkpoint, hint="the state at the stop is kept there and in run.json")
     return out
