@@ -162,3 +162,23 @@ def test_swift_style_hdf5_ics_round_trip(builtin, tmp_path):
         assert np.max(np.abs(got - want)) <= 1e-14 * np.max(np.abs(want)), name
     with pytest.raises(ValueError, match="format 'disph' requested"):
         load_initial_conditions(path, format="disph")
+
+
+def test_full_box_gadget_file_with_a_small_lattice_runs(tmp_path):
+    """An 8^3-per-species full-box file: its lattice is no SB grid size, the run still starts (and names it 16)."""
+    rng = np.random.default_rng(1)
+    n = 8
+    q = (np.arange(n) + 0.5) * (BOX_KPC * H / n)
+    grid = np.stack(np.meshgrid(q, q, q, indexing="ij"), axis=-1).reshape(-1, 3)
+    particles = {t: {"positions": grid + rng.uniform(-50, 50, grid.shape), "velocities": rng.normal(0, 5, grid.shape),
+                     "ids": np.arange(1, n**3 + 1) + t * n**3, "masses": np.full(n**3, 40.0 * (1 if t else 0.1))}
+                 for t in (0, 1)}
+    particles[0]["internal_energy"] = np.full(n**3, 1.0)
+    path = tmp_path / "box8.gadget"
+    write_gadget_binary(path, particles, time=1 / 64, redshift=63.0, box_size=BOX_KPC * H, snap_format=2)
+    config = SantaBarbaraConfig(ics=str(path), ics_options={"sphere_radius_mpc": None}, output=str(tmp_path / "r"),
+                                output_redshifts=[62.0], z_end=62.0)
+    ics, config = initial_conditions_for(config)
+    assert ics.grid_size == 8 and config.grid_size == 16 and ics.n_gas == n**3
+    run_santa_barbara(config, progress=False)
+    assert (tmp_path / "r" / "snapshot_0000.hdf5").exists()

@@ -124,6 +124,10 @@ class Spec:
             return False
         return not (self.high is not None and (x > self.high or (self.open_high and x == self.high)))
 
+    def accepts(self, value) -> bool:
+        """Whether ``value`` is allowed."""
+        return self.convert(value) is not _BAD
+
     def convert(self, value):
         """``value`` as this kind (int -> float for numbers), or None if not allowed."""
         if self.optional and (value is None or (isinstance(value, str) and value.lower() == "none")):

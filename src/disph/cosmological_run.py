@@ -162,7 +162,7 @@ def initial_conditions_for(config: SantaBarbaraConfig):
     """The ICs of a run and its config made consistent with them: generated, or read from ``config.ics``.
 
     For a file, ``z_start`` becomes the file's redshift, ``grid_size`` the file's lattice (if
-    it records one) and unset softenings the file's (largest per species); EdS with h = 0.5
+    it records an allowed one) and unset softenings the file's (largest per species); EdS with h = 0.5
     is required (the run's cosmic time assumes it).
     """
     if config.ics is None:
@@ -189,7 +189,11 @@ def initial_conditions_for(config: SantaBarbaraConfig):
     redshifts = config.output_redshifts
     if redshifts is not None:
         redshifts = [z for z in redshifts if z <= ics.redshift]
-    config = dataclasses.replace(config, z_start=float(ics.redshift), grid_size=ics.grid_size or config.grid_size,
+    from .config import PARAMETER_SPECS
+
+    # the lattice only names the run here (softenings are set): keep the config's if the file's is no SB size
+    lattice = ics.grid_size if PARAMETER_SPECS["santa_barbara"]["grid_size"].accepts(ics.grid_size) else None
+    config = dataclasses.replace(config, z_start=float(ics.redshift), grid_size=lattice or config.grid_size,
                                  softening_dm=eps_dm, softening_gas=eps_gas, output_redshifts=redshifts)
     return ics, config
 
