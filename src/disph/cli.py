@@ -338,7 +338,8 @@ def _cmd_santa_barbara(args) -> int:
     configs = _santa_barbara_configs(args)
     runs = []
     for config in configs:
-        print(f"== {config.label}: 2 x {config.grid_size}^3 lattice, z = {config.z_start:g} -> {config.z_end:g}")
+        source = f"ICs from {config.ics}" if config.ics else f"2 x {config.grid_size}^3 lattice, z = {config.z_start:g}"
+        print(f"== {config.label}: {source} -> z = {config.z_end:g}")
         try:
             runs.append(run_santa_barbara(config, progress=not args.quiet, restart=args.restart))
         except RunInterrupted as stop:
