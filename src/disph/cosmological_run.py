@@ -8,9 +8,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import signal
 import time as _time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -22,10 +21,12 @@ from .hydro.conductivity import ConductivityParams
 from .hydro.engine import HydroConfig
 from .hydro.viscosity import ViscosityParams
 from .ics.santa_barbara import make_santa_barbara_ics
+from .interrupts import RunInterrupted, SignalStop, StopRequest
 from .io.checkpoint import load_checkpoint, save_checkpoint
 from .io.snapshot import write_snapshot
 from .neighbours import NeighbourSettings
 from .particles import make_dark_matter, make_gas
+from .progress import ProgressBar
 from .simulation import Simulation, TimeSettings
 from .units import ASTRO_UNITS, MYR_PER_TIME_UNIT
 
@@ -56,7 +57,10 @@ class SantaBarbaraConfig:
     z = 63 they stay below the particle spacing; set it to ``z_start`` for softenings
     physical throughout); ``max_step_fraction``: largest
     step as a fraction of cosmic time (physics.md §7.2); ``checkpoint_minutes``: wall time
-    between checkpoints.
+    between checkpoints (besides the one written at every snapshot).  ``ics``: an IC file
+    (disph, GADGET binary or GADGET/SWIFT HDF5, see :mod:`disph.io.initial_conditions`) to run
+    instead of generating the ICs, read with ``ics_options`` (the [initial_conditions] keys);
+    ``z_start`` and ``grid_size`` then come from the file.
     """
 
     grid_size: int = 16
@@ -77,10 +81,13 @@ class SantaBarbaraConfig:
     neighbours: float = 128.0
     neighbour_tolerance: float = 8.0
     softening_physical_below_z: float = 3.0
-    checkpoint_minutes: float = 30.0
+    checkpoint_minutes: float = 10.0
     output: str = "santa_barbara"
+    ics: str | None = None
+    ics_options: dict = field(default_factory=dict)
 
     def __post_init__(self):
+        _check_config_values(self)
         if self.scheme not in ("ssph", "disph"):
             raise ValueError(f"scheme must be 'ssph' or 'disph', got {self.scheme!r}")
         if self.z_end < 0 or self.z_end >= self.z_start:
@@ -97,6 +104,18 @@ class SantaBarbaraConfig:
         if self.conductivity_alpha_max is not None:
             return f"{self.scheme}_ac{self.conductivity_alpha_max:g}"
         return self.scheme
+
+
+def _check_config_values(config: SantaBarbaraConfig) -> None:
+    """Type and range of every field that has a spec in :data:`disph.config.PARAMETER_SPECS`."""
+    from .config import PARAMETER_SPECS, check_table
+
+    values = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)}
+    checked = check_table("santa_barbara", values, PARAMETER_SPECS["santa_barbara"], known_only=True)
+    for name, value in checked.items():
+        object.__setattr__(config, name, value)
+    options = dict(config.ics_options or {})
+    check_table("initial_conditions", options, PARAMETER_SPECS["initial_conditions"])
 
 
 def _gas_fields(sim: Simulation, h: float, redshift: float) -> dict:
@@ -136,12 +155,54 @@ def apply_softening(sim: Simulation, config: SantaBarbaraConfig, redshift: float
     sim.dm.softening[:] = eps_dm * factor
 
 
+def initial_conditions_for(config: SantaBarbaraConfig):
+    """The ICs of a run and its config made consistent with them: generated, or read from ``config.ics``.
+
+    For a file, ``z_start`` becomes the file's redshift, ``grid_size`` the file's lattice (if
+    it records an allowed one) and unset softenings the file's (largest per species); EdS with h = 0.5
+    is required (the run's cosmic time assumes it).
+    """
+    if config.ics is None:
+        ics = make_santa_barbara_ics(
+            grid_size=config.grid_size, seed=config.seed, z_start=config.z_start, softening_dm=config.softening_dm,
+            softening_gas=config.softening_gas, peak_overdensity_z0=config.peak_overdensity_z0,
+        )
+        return ics, config
+    from .io.initial_conditions import load_initial_conditions
+
+    options = {k: v for k, v in config.ics_options.items() if k not in ("file", "z_end", "output_redshifts")}
+    ics = load_initial_conditions(config.ics, **options)
+    if abs(ics.h - 0.5) > 1e-12 or abs(ics.Omega_m - 1.0) > 1e-6:
+        raise ValueError(f"initial conditions {config.ics}: h = {ics.h}, Omega_m = {ics.Omega_m}; the run assumes "
+                         "the Santa Barbara cosmology (Einstein-de Sitter, h = 0.5)")
+    if ics.n_gas == 0:
+        raise ValueError(f"initial conditions {config.ics}: no gas particles")
+    if not config.z_end < ics.redshift:
+        raise ValueError(f"initial conditions {config.ics} are at z = {ics.redshift:g}, not above z_end = "
+                         f"{config.z_end:g}")
+    eps_dm = config.softening_dm if config.softening_dm is not None else (
+        float(ics.dm_softening.max()) if ics.n_dm else None)
+    eps_gas = config.softening_gas if config.softening_gas is not None else float(ics.gas_softening.max())
+    redshifts = config.output_redshifts
+    if redshifts is not None:
+        redshifts = [z for z in redshifts if z <= ics.redshift]
+    from .config import PARAMETER_SPECS
+
+    # the lattice only names the run here (softenings are set): keep the config's if the file's is no SB size
+    lattice = ics.grid_size if PARAMETER_SPECS["santa_barbara"]["grid_size"].accepts(ics.grid_size) else None
+    config = dataclasses.replace(config, z_start=float(ics.redshift), grid_size=lattice or config.grid_size,
+                                 softening_dm=eps_dm, softening_gas=eps_gas, output_redshifts=redshifts)
+    return ics, config
+
+
 def build_simulation(config: SantaBarbaraConfig) -> Simulation:
-    """Make the ICs and the :class:`Simulation` of a Santa Barbara run."""
-    ics = make_santa_barbara_ics(
-        grid_size=config.grid_size, seed=config.seed, z_start=config.z_start, softening_dm=config.softening_dm,
-        softening_gas=config.softening_gas, peak_overdensity_z0=config.peak_overdensity_z0,
-    )
+    """Make (or read) the ICs and the :class:`Simulation` of a Santa Barbara run."""
+    ics, config = initial_conditions_for(config)
+    return simulation_from_ics(ics, config)
+
+
+def simulation_from_ics(ics, config: SantaBarbaraConfig) -> Simulation:
+    """The :class:`Simulation` of a Santa Barbara run from its InitialConditions."""
     gas = make_gas(ics.gas_positions, ics.gas_velocities, ics.gas_masses, ics.gas_internal_energy, ids=ics.gas_ids,
                    mean_molecular_weight=ics.gas_mean_molecular_weight, softening=ics.gas_softening,
                    alpha_visc=ViscosityParams().alpha_min)
@@ -160,13 +221,20 @@ def build_simulation(config: SantaBarbaraConfig) -> Simulation:
     return sim
 
 
+def _write_text_atomically(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
 def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart: bool = False,
                       max_steps: int | None = None) -> Path:
     """Run (or continue, with ``restart``) one Santa Barbara simulation; returns its output folder.
 
-    Writes ``snapshot_NNNN.hdf5`` at the output redshifts, ``checkpoint.hdf5`` every
-    ``checkpoint_minutes`` and on SIGINT/SIGTERM, and ``run.json`` with the energy budget
-    and timings per step.
+    Writes ``snapshot_NNNN.hdf5`` at the output redshifts, ``checkpoint.hdf5`` (atomically)
+    after every snapshot, every ``checkpoint_minutes`` of wall time and on SIGINT/SIGTERM, and
+    ``run.json`` with the energy budget and timings per step.  A signal raises
+    :class:`RunInterrupted` once the checkpoint and run.json are written.
     """
     out = Path(config.output)
     out.mkdir(parents=True, exist_ok=True)
@@ -177,7 +245,8 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
         saved = metadata.get("config", {})
         config = SantaBarbaraConfig(**{**saved, "output": str(out)})
     else:
-        sim = build_simulation(config)
+        ics, config = initial_conditions_for(config)
+        sim = simulation_from_ics(ics, config)
     redshifts = config.output_redshifts if config.output_redshifts is not None else default_output_redshifts(h)
     redshifts = [z for z in redshifts if config.z_end <= z <= config.z_start]
     output_times = [float(cosmology.cosmic_time(z, h)) for z in redshifts]
@@ -204,55 +273,43 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
                        parameters={k: str(v) for k, v in dataclasses.asdict(config).items()},
                        scheme_name=config.label)
         written.append(path)
+        write_checkpoint(s)
 
-    stop = {"signal": None}
-
-    def handler(signum, _frame):
-        stop["signal"] = signum
-
-    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     bar = None
     if progress:
-        from tqdm import tqdm
-
-        z0 = float(cosmology.redshift_of_time(sim.time, h))
-        bar = tqdm(total=round(z0 - config.z_end, 4), unit="dz",
-                   bar_format="{l_bar}{bar}| {postfix} [{elapsed}<{remaining}]")
+        t_first = sim.history[0].time if sim.history else sim.time
+        bar = ProgressBar(t_first, t_end, lambda t: cosmology.redshift_of_time(t, h), sim.history)
     last_checkpoint = _time.perf_counter()
-    wall_start = _time.perf_counter()
 
-    class Interrupted(Exception):
-        pass
+    def write_checkpoint(s: Simulation) -> None:
+        nonlocal last_checkpoint
+        save_checkpoint(checkpoint, s, metadata)
+        last_checkpoint = _time.perf_counter()
 
     def on_step(s: Simulation) -> None:
-        nonlocal last_checkpoint
-        z = float(cosmology.redshift_of_time(s.time, h))
         if bar is not None:
-            bar.n = round(bar.total - (z - config.z_end), 4)
-            rate = s.step_count / max(_time.perf_counter() - wall_start, 1e-9)
-            bar.set_postfix_str(f"z={z:.3f} step {s.step_count} ({rate:.1f}/s)")
+            bar.update(s.time, s.history[-1].wall_seconds)
         due = _time.perf_counter() - last_checkpoint > 60.0 * config.checkpoint_minutes
-        if due or stop["signal"] is not None:
-            save_checkpoint(checkpoint, s, metadata)
-            last_checkpoint = _time.perf_counter()
-        if stop["signal"] is not None:
-            raise Interrupted
+        if due or stop.requested:
+            write_checkpoint(s)
+        if stop.requested:
+            raise StopRequest
 
-    try:
-        finished = sim.run(t_end, segment_times, on_output=on_output, on_step=on_step, max_steps=max_steps)
-    except Interrupted:
-        finished = False
-        print(f"stopped by signal {stop['signal']}; continue with --restart (checkpoint {checkpoint})")
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
-        if bar is not None:
-            bar.close()
+    with SignalStop() as stop:
+        try:
+            finished = sim.run(t_end, segment_times, on_output=on_output, on_step=on_step, max_steps=max_steps)
+        except StopRequest:
+            finished = False
+        finally:
+            if bar is not None:
+                bar.close()
     save_checkpoint(checkpoint, sim, metadata)
     history = [dataclasses.asdict(r) for r in sim.history]
-    (out / "run.json").write_text(json.dumps({
+    _write_text_atomically(out / "run.json", json.dumps({
         "config": dataclasses.asdict(config), "finished": bool(finished), "steps": sim.step_count,
         "wall_seconds": sum(r["wall_seconds"] for r in history), "wakeups": sim.wakeups,
         "snapshots": sorted(str(p.name) for p in out.glob("snapshot_*.hdf5")), "history": history,
     }, indent=1))
+    if stop.requested and not finished:
+        raise RunInterrupted(stop.signum, checkpoint)
     return out
