@@ -80,6 +80,9 @@ def _build_parser() -> argparse.ArgumentParser:
     sb_run.add_argument("--schemes", default="ssph,disph",
                         help="comma-separated: ssph, disph, or ssph+ac<ALPHA> (e.g. ssph+ac1); default ssph,disph")
     sb_run.add_argument("--seed", type=int, help="random seed of the ICs (default 2016)")
+    sb_run.add_argument("--softening-grid-size", type=int, metavar="N",
+                        help="mixed resolution: softenings of the N^3 set (seed §3.1; N < grid size: high mass, "
+                             "low spatial resolution; N > grid size: low mass, high spatial resolution)")
     sb_run.add_argument("--z-end", type=float, help="final redshift (default 0)")
     sb_run.add_argument("--output", default="santa_barbara", help="output folder (one subfolder per scheme)")
     sb_run.add_argument("--params", help="TOML file with a [santa_barbara] table (keys: SantaBarbaraConfig)")
@@ -96,18 +99,28 @@ def _build_parser() -> argparse.ArgumentParser:
 
     ics = sub.add_parser("ics", help="make or convert initial conditions")
     ics_sub = ics.add_subparsers(dest="ics_kind", metavar="KIND", required=True)
+    from .ics.santa_barbara import SB_DEFAULTS
+
     sb = ics_sub.add_parser("santa-barbara", help="constrained SCDM Santa Barbara cluster ICs (physics.md §8)",
-                            description="Gaussian random field with a 3-sigma peak (10 Mpc Gaussian) at the centre "
-                                        "of a 64 Mpc box, Zel'dovich displacements at z_start, a 32 Mpc sphere in "
-                                        "physical coordinates with the Hubble flow, split into DM (0.9) and gas "
-                                        "(0.1). Units: kpc, km/s, Msun.")
-    sb.add_argument("--grid-size", type=int, default=32, help="particles per dimension, power of two 16..256")
+                            description="Gaussian random field with a peak of the 10 Mpc-smoothed field at the centre "
+                                        "of a 64 Mpc box (delta_G(z=0) = 1.31 = 2.35 sigma of the box's modes by "
+                                        "default; --peak-height 3 for a true 3 sigma peak), Zel'dovich "
+                                        "displacements at z_start, a 32 Mpc sphere in physical coordinates with the "
+                                        "Hubble flow, split into DM (0.9) and gas (0.1). The defaults are the main "
+                                        "job's. Units: kpc, km/s, Msun.")
+    sb.add_argument("--grid-size", type=int, default=SB_DEFAULTS.grid_size,
+                    help="particles per dimension, power of two 16..256")
     sb.add_argument("--parent-grid-size", type=int, help="make the field on this finer grid and block-average")
-    sb.add_argument("--seed", type=int, default=2016)
-    sb.add_argument("--z-start", type=float, default=63.0)
-    sb.add_argument("--peak-height", type=float, default=3.0, help="peak height in units of sigma_G of the box")
-    sb.add_argument("--peak-overdensity-z0", type=float, help="set the smoothed central overdensity directly")
-    sb.add_argument("--zero-gradient", action="store_true", help="also constrain the peak's gradient to zero")
+    sb.add_argument("--seed", type=int, default=SB_DEFAULTS.seed)
+    sb.add_argument("--z-start", type=float, default=SB_DEFAULTS.z_start)
+    peak = sb.add_mutually_exclusive_group()
+    peak.add_argument("--peak-height", type=float, help="peak height in units of sigma_G of the box (3: a true 3 sigma)")
+    peak.add_argument("--peak-overdensity-z0", type=float, default=SB_DEFAULTS.peak_overdensity_z0,
+                      help="smoothed central overdensity at z = 0 (default 1.31 = 2.35 sigma_G)")
+    sb.add_argument("--zero-gradient", action=argparse.BooleanOptionalAction, default=SB_DEFAULTS.zero_gradient,
+                    help="constrain the peak's gradient to zero (default on)")
+    sb.add_argument("--mean-curvature", action=argparse.BooleanOptionalAction, default=SB_DEFAULTS.mean_curvature,
+                    help="constrain the peak's curvature to its mean, so the centre is a maximum (default on)")
     sb.add_argument("--softening-dm", type=float, help="DM softening [kpc] (default 20 kpc x 128/N)")
     sb.add_argument("--softening-gas", type=float, help="gas softening [kpc] (default half the DM one)")
     sb.add_argument("-o", "--output", required=True, help="HDF5 file to write")
@@ -184,8 +197,8 @@ def _santa_barbara_configs(args):
             scheme, alpha_text = entry.split("+ac", 1)
             alpha = float(alpha_text or 1.0)
         # command-line options override the parameter file, which overrides the defaults
-        overrides = {k: v for k, v in (("grid_size", args.grid_size), ("seed", args.seed), ("z_end", args.z_end))
-                     if v is not None}
+        overrides = {k: v for k, v in (("grid_size", args.grid_size), ("seed", args.seed), ("z_end", args.z_end),
+                                       ("softening_grid_size", args.softening_grid_size)) if v is not None}
         values = {**base, **overrides, "scheme": scheme, "conductivity_alpha_max": alpha}
         config = SantaBarbaraConfig(**values)
         config = dataclasses.replace(config, output=str(Path(args.output) / config.label))
@@ -195,11 +208,13 @@ def _santa_barbara_configs(args):
 
 def _cmd_santa_barbara(args) -> int:
     from .cosmological_run import run_santa_barbara
+    from .ics.santa_barbara import describe_peak
 
     configs = _santa_barbara_configs(args)
     runs = []
     for config in configs:
         print(f"== {config.label}: 2 x {config.grid_size}^3 lattice, z = {config.z_start:g} -> {config.z_end:g}")
+        print(f"   {describe_peak(config.peak_overdensity_z0, config.peak_height)}")
         runs.append(run_santa_barbara(config, progress=not args.quiet, restart=args.restart))
     if not args.no_analysis:
         from .analysis.report import analyze_runs
@@ -225,7 +240,8 @@ def _cmd_ics(args) -> int:
         ics = make_santa_barbara_ics(
             grid_size=args.grid_size, seed=args.seed, z_start=args.z_start, peak_height=args.peak_height,
             zero_gradient=args.zero_gradient, softening_dm=args.softening_dm, softening_gas=args.softening_gas,
-            parent_grid_size=args.parent_grid_size, peak_overdensity_z0=args.peak_overdensity_z0,
+            parent_grid_size=args.parent_grid_size, mean_curvature=args.mean_curvature,
+            peak_overdensity_z0=None if args.peak_height is not None else args.peak_overdensity_z0,
         )
     else:
         from .io.gadget import ics_from_gadget

@@ -21,7 +21,12 @@ from .hydro.conductivity import ConductivityParams
 from .hydro.engine import HydroConfig
 from .hydro.viscosity import ViscosityParams
 from .ics import cosmology
-from .ics.santa_barbara import make_santa_barbara_ics
+from .ics.santa_barbara import (
+    SB_DEFAULTS,
+    default_softening,
+    make_santa_barbara_ics,
+    validate_grid_size,
+)
 from .io.checkpoint import load_checkpoint, save_checkpoint
 from .io.snapshot import write_snapshot
 from .neighbours import NeighbourSettings
@@ -51,7 +56,12 @@ class SantaBarbaraConfig:
     the sphere); ``scheme``: ``"ssph"`` or ``"disph"``; ``conductivity_alpha_max``: switch on
     artificial conductivity with this alpha_AC,max (None = off); ``peak_overdensity_z0``:
     smoothed linear overdensity of the central peak at z = 0 (physics.md §8.1: 1.31, i.e.
-    0.0204 at z = 63); ``output_redshifts``: None = :func:`default_output_redshifts`;
+    0.0204 at z = 63; 2.35 sigma of the box's modes), or ``peak_height`` in sigma of the box's
+    modes instead (3.0: a true 3 sigma peak; give one of the two); ``softening_grid_size``: take
+    the softenings of this lattice's resolution (None = ``grid_size``) for the seed's mixed runs:
+    more particles than the softening's lattice is high mass / low spatial resolution, fewer is
+    low mass / high spatial resolution (seed §3.1, Table 1); IC defaults come from
+    :data:`disph.ics.santa_barbara.SB_DEFAULTS`; ``output_redshifts``: None = :func:`default_output_redshifts`;
     softenings in physical kpc (None = 20/10 kpc x 128/N), held fixed in physical units
     below ``softening_physical_below_z`` and fixed in comoving units above it (so that at
     z = 63 they stay below the particle spacing; set it to ``z_start`` for softenings
@@ -60,13 +70,15 @@ class SantaBarbaraConfig:
     between checkpoints.
     """
 
-    grid_size: int = 16
-    seed: int = 2016
+    grid_size: int = SB_DEFAULTS.grid_size
+    seed: int = SB_DEFAULTS.seed
     scheme: str = "disph"
     conductivity_alpha_max: float | None = None
-    z_start: float = 63.0
+    z_start: float = SB_DEFAULTS.z_start
     z_end: float = 0.0
-    peak_overdensity_z0: float | None = 1.31
+    peak_overdensity_z0: float | None = SB_DEFAULTS.peak_overdensity_z0
+    peak_height: float | None = SB_DEFAULTS.peak_height
+    softening_grid_size: int | None = None
     output_redshifts: list | None = None
     softening_dm: float | None = None
     softening_gas: float | None = None
@@ -86,6 +98,11 @@ class SantaBarbaraConfig:
             raise ValueError(f"scheme must be 'ssph' or 'disph', got {self.scheme!r}")
         if self.z_end < 0 or self.z_end >= self.z_start:
             raise ValueError(f"need 0 <= z_end < z_start, got z_end={self.z_end}, z_start={self.z_start}")
+        if self.softening_grid_size is not None:
+            validate_grid_size(self.softening_grid_size, "softening_grid_size")
+        if self.peak_overdensity_z0 is not None and self.peak_height is not None:
+            raise ValueError(f"give one of peak_overdensity_z0 ({self.peak_overdensity_z0}) and peak_height "
+                             f"({self.peak_height}), not both")
         if self.output_redshifts is not None:
             z = [float(v) for v in self.output_redshifts]
             if any(b >= a for a, b in zip(z, z[1:])):
@@ -95,9 +112,12 @@ class SantaBarbaraConfig:
 
     @property
     def label(self) -> str:
+        label = self.scheme
         if self.conductivity_alpha_max is not None:
-            return f"{self.scheme}_ac{self.conductivity_alpha_max:g}"
-        return self.scheme
+            label = f"{label}_ac{self.conductivity_alpha_max:g}"
+        if self.softening_grid_size is not None and self.softening_grid_size != self.grid_size:
+            label = f"{label}_eps{self.softening_grid_size}"  # mixed resolution
+        return label
 
 
 def _gas_fields(sim: Simulation, h: float, redshift: float) -> dict:
@@ -128,9 +148,7 @@ def softening_factor(redshift: float, physical_below_z: float) -> float:
 
 def apply_softening(sim: Simulation, config: SantaBarbaraConfig, redshift: float) -> None:
     """Set every particle's softening for ``redshift`` (constant within a species)."""
-    from .ics.santa_barbara import default_softening
-
-    eps_dm, eps_gas = default_softening(config.grid_size) if (config.softening_dm is None or
+    eps_dm, eps_gas = default_softening(config.softening_grid_size or config.grid_size) if (config.softening_dm is None or
                                                               config.softening_gas is None) else (None, None)
     eps_dm = config.softening_dm if config.softening_dm is not None else eps_dm
     eps_gas = config.softening_gas if config.softening_gas is not None else eps_gas
@@ -144,6 +162,7 @@ def build_simulation(config: SantaBarbaraConfig) -> Simulation:
     ics = make_santa_barbara_ics(
         grid_size=config.grid_size, seed=config.seed, z_start=config.z_start, softening_dm=config.softening_dm,
         softening_gas=config.softening_gas, peak_overdensity_z0=config.peak_overdensity_z0,
+        peak_height=config.peak_height,
     )
     gas = make_gas(ics.gas_positions, ics.gas_velocities, ics.gas_masses, ics.gas_internal_energy, ids=ics.gas_ids,
                    mean_molecular_weight=ics.gas_mean_molecular_weight, softening=ics.gas_softening,
@@ -174,7 +193,7 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
     out = Path(config.output)
     out.mkdir(parents=True, exist_ok=True)
     checkpoint = out / "checkpoint.hdf5"
-    h = 0.5
+    h = SB_DEFAULTS.h
     if restart:
         sim, metadata = load_checkpoint(checkpoint)
         saved = metadata.get("config", {})

@@ -180,7 +180,7 @@ def test_block_average_grid_and_ics_agree():
     assert coarse.grid_size == 16
     assert math.isclose(coarse.lattice_offset_mpc, 0.5 * BOX / 32, rel_tol=1e-15)
     # the public pipeline with parent_grid_size does exactly this
-    via_make = sb.make_santa_barbara_ics(16, seed=2, parent_grid_size=32)
+    via_make = sb.make_santa_barbara_ics(16, seed=2, parent_grid_size=32, peak_height=3.0, peak_overdensity_z0=None)
     via_grid = sb.ics_from_zeldovich_grid(coarse)
     np.testing.assert_array_equal(via_make.dm_positions, via_grid.dm_positions)
     assert via_make.dm_softening[0] == 160.0  # N_eff = 16 after averaging

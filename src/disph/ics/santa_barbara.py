@@ -48,6 +48,40 @@ REFERENCE_SOFTENING_DM_KPC = 20.0
 KPC_PER_MPC = 1000.0
 
 
+@dataclass(frozen=True)
+class SantaBarbaraDefaults:
+    """The one source of the Santa Barbara IC defaults (main job, ``disph ics santa-barbara``, Python API).
+
+    Lengths comoving Mpc, temperature K.  The central peak: ``peak_overdensity_z0`` = 1.31 is the
+    smoothed linear overdensity at z = 0 on ``smoothing_radius_mpc`` = 10 Mpc (Frenk et al. 1999),
+    which is 2.35 sigma of this box's own modes (sigma_G = 0.558, :func:`gaussian_sigma_of_box`);
+    the "3 sigma" of the literature is 3 x the continuous-spectrum sigma 0.436.  A true 3 sigma peak
+    of the box is ``peak_height=3.0`` with ``peak_overdensity_z0=None``.  The peak is imposed with
+    zero gradient and the mean curvature (:func:`constrain_peak`), so the centre is a maximum.
+    """
+
+    grid_size: int = 16
+    seed: int = 2016
+    z_start: float = 63.0
+    box_comoving_mpc: float = 64.0
+    sphere_radius_mpc: float = 32.0
+    h: float = 0.5
+    sigma8: float = 0.9
+    gamma_shape: float = 0.5
+    spectral_index: float = 1.0
+    smoothing_radius_mpc: float = 10.0
+    peak_overdensity_z0: float | None = 1.31
+    peak_height: float | None = None
+    zero_gradient: bool = True
+    mean_curvature: bool = True
+    dm_fraction: float = 0.9
+    initial_temperature: float = 100.0
+    mean_molecular_weight: float = 0.59
+
+
+SB_DEFAULTS = SantaBarbaraDefaults()
+
+
 # --------------------------------------------------------------------------------------
 # Containers
 # --------------------------------------------------------------------------------------
@@ -224,6 +258,51 @@ def _phase_at(n, box_mpc, position_mpc):
 # --------------------------------------------------------------------------------------
 
 
+_MIX_1 = np.uint64(0xBF58476D1CE4E5B9)
+_MIX_2 = np.uint64(0x94D049BB133111EB)
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_WAVENUMBER_OFFSET = 1 << 20
+"""Integer wavenumbers n are stored as n + 2^20 in 21 bits each (|n| < 2^20, far beyond any grid)."""
+
+
+def _splitmix64(x: np.ndarray) -> np.ndarray:
+    """SplitMix64 finaliser (Steele, Lea & Flood 2014): a bijective, well-mixed map of uint64 arrays."""
+    with np.errstate(over="ignore"):
+        x = x + _GOLDEN
+        x = (x ^ (x >> np.uint64(30))) * _MIX_1
+        x = (x ^ (x >> np.uint64(27))) * _MIX_2
+        return x ^ (x >> np.uint64(31))
+
+
+def _unit_interval(bits: np.ndarray) -> np.ndarray:
+    """Top 53 bits of a uint64 -> float64 in (0, 1] (never 0, so log() is safe)."""
+    return ((bits >> np.uint64(11)).astype(np.float64) + 1.0) / 2.0**53
+
+
+def mode_white_noise(seed: int, nx, ny, nz) -> np.ndarray:
+    """Complex unit white noise w(n) of the integer wavevector n = (nx, ny, nz), independent of the grid.
+
+    Each mode's value is a pure function of (seed, n): the canonical member of the pair {n, -n}
+    (the one whose last non-zero component is positive) gets w = sqrt(-ln u1) exp(2 pi i u2) from
+    two SplitMix64 hashes of (seed, n), and w(-n) = conj(w(n)), so that the real-space field is
+    real.  |w|^2 is exponentially distributed with mean 1: Re w and Im w are independent normal
+    deviates of variance 1/2, i.e. a complex Gaussian with <|w|^2> = 1.  ``nx, ny, nz`` broadcast
+    against each other (integer arrays); n = 0 gives an arbitrary value (callers zero it).
+    """
+    nx, ny, nz = np.broadcast_arrays(*(np.asarray(v, dtype=np.int64) for v in (nx, ny, nz)))
+    flip = (nz < 0) | ((nz == 0) & ((ny < 0) | ((ny == 0) & (nx < 0))))
+    sign = np.where(flip, -1, 1)
+    packed = np.zeros(nx.shape, dtype=np.uint64)
+    for component in (nx, ny, nz):
+        packed = (packed << np.uint64(21)) | (sign * component + _WAVENUMBER_OFFSET).astype(np.uint64)
+    key = _splitmix64(np.full(nx.shape, np.uint64(int(seed) & 0xFFFFFFFFFFFFFFFF)))
+    first = _splitmix64(key ^ packed)
+    second = _splitmix64(first ^ key)
+    amplitude = np.sqrt(-np.log(_unit_interval(first)))
+    phase = 2.0 * math.pi * _unit_interval(second)
+    return amplitude * np.exp(np.where(flip, -1j, 1j) * phase)
+
+
 def gaussian_random_field(
     grid_size: int,
     box_mpc: float = 64.0,
@@ -235,19 +314,31 @@ def gaussian_random_field(
 ) -> DensityField:
     """Unconstrained Gaussian realisation of the z = 0 linear overdensity (physics.md §8.2 step 1).
 
-    White noise drawn in real space (``numpy.random.default_rng(seed)``) is transformed and
-    multiplied by sqrt(N^3 P(k) / L^3), which gives <|delta_k|^2> = P(k)/L^3 with Hermitian
-    symmetry built in.
+    **Nested by construction (Fourier truncation).**  The white noise is defined mode by mode:
+    delta_k = w(n) sqrt(P(k) / L^3) with w from :func:`mode_white_noise`, a hash of the seed and the
+    integer wavevector n = k L / (2 pi).  A mode's amplitude and phase therefore do not depend on
+    the grid it is drawn on, and the N^3 field of a seed is exactly the 2N^3 field of the same seed
+    with its modes |n_i| >= N/2 removed (the N^3 grid's Nyquist planes are zero, as always here).
+    Every grid size of a seed is one and the same cluster; only the small scales the coarser
+    lattice cannot carry are missing.  Fourier truncation was chosen over block averaging a finest
+    grid because it never builds the finest grid (a 256^3 complex field alone is 270 MB), costs
+    O(N^3) for any N and keeps each lattice's modes at exactly the target power; the seed's
+    block-averaged set is still available through ``parent_grid_size`` of
+    :func:`make_santa_barbara_ics`.
     """
     n = validate_grid_size(grid_size)
     if box_mpc <= 0:
         raise ValueError(f"box_mpc must be > 0, got {box_mpc}")
-    rng = np.random.default_rng(seed)
-    noise = rng.standard_normal((n, n, n))
-    fourier = np.fft.rfftn(noise)
-    del noise
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    wavenumber_full = np.rint(np.fft.fftfreq(n, d=1.0 / n)).astype(np.int64)
+    wavenumber_half = np.arange(n // 2 + 1, dtype=np.int64)
+    fourier = mode_white_noise(
+        seed, wavenumber_full[:, None, None], wavenumber_full[None, :, None], wavenumber_half[None, None, :]
+    )
     power = _power_on_grid(n, box_mpc, sigma8, gamma_shape, h, spectral_index)
-    fourier *= np.sqrt(power * n**3 / box_mpc**3)
+    # stored rfftn coefficients are N^3 delta_k (module docstring), <|delta_k|^2> = P / L^3
+    fourier *= n**3 * np.sqrt(power / box_mpc**3)
     return DensityField(n, float(box_mpc), fourier, int(seed), sigma8, gamma_shape, h, spectral_index)
 
 
@@ -278,59 +369,82 @@ def gaussian_sigma_of_box(field: DensityField, smoothing_radius_mpc: float) -> f
     return math.sqrt(float(np.sum(_half_space_weights(n) * power * window**2)) / box**3)
 
 
+PEAK_CONSTRAINTS = ("value", "gradient", "curvature")
+"""Constraint sets of :func:`constrain_peak`: the smoothed value only; value and zero gradient;
+value, zero gradient and the mean curvature of a peak of that height."""
+
+
+def _constraint_factors(kx, ky, kz, constraints: str) -> list:
+    """Factors f_i(k) of the constraint kernels g_i = f_i W_G e^{ik.x0}: 1, i k_a, -k_a k_b (a <= b)."""
+    factors = [np.ones_like(kz) + 0j]
+    if constraints in ("gradient", "curvature"):
+        factors += [1j * k for k in (kx, ky, kz)]
+    if constraints == "curvature":
+        ks = (kx, ky, kz)
+        factors += [-(ks[a] * ks[b]) + 0j for a in range(3) for b in range(a, 3)]
+    return factors
+
+
 def constrain_peak(
     field: DensityField,
     peak_height: float | None = 3.0,
     smoothing_radius_mpc: float = 10.0,
-    zero_gradient: bool = False,
+    zero_gradient: bool = True,
     position_mpc=None,
     peak_overdensity_z0: float | None = None,
+    mean_curvature: bool | None = None,
 ) -> DensityField:
-    """Hoffman–Ribak constrained realisation (physics.md §8.2 steps 2-5).
+    """Hoffman & Ribak (1991) constrained realisation of a peak of the Gaussian-smoothed field (physics.md §8.2).
 
-    Imposes delta_G(x0) = peak_height * sigma_G (sigma_G of the box's modes) and, if
-    ``zero_gradient``, grad delta_G(x0) = 0.  ``peak_overdensity_z0`` replaces
-    peak_height * sigma_G by an absolute z = 0 value.  Constraints C_i = sum_k delta_k g_i(k) with
-    g_0 = W_G e^{ik.x0}, g_j = i k_j W_G e^{ik.x0}; correction
-    delta_k += (P/L^3) sum_i g_i*(k) [xi^-1 (c - C~)]_i, xi_ij = sum_k (P/L^3) g_i g_j*.
+    Imposes delta_G(x0) = peak_height * sigma_G, with sigma_G the rms of the *box's* modes
+    smoothed on ``smoothing_radius_mpc`` (``peak_overdensity_z0`` gives the z = 0 value directly),
+    and, with ``zero_gradient``, grad delta_G(x0) = 0.  A zero gradient alone makes x0 a stationary
+    point but often not the maximum: at 2.35 sigma, 25 of seeds 0-59 (16^3) had a higher point of
+    the smoothed field within 20 Mpc, 12 of them within 3 Mpc (x0 a saddle); ``mean_curvature`` (needs ``zero_gradient``; None: the same as it) also sets the six second derivatives
+    to their mean given the value, <d_a d_b delta_G | delta_G = c> = -c sigma_1a^2 / sigma_G^2 delta_ab
+    with sigma_1a^2 = sum P W_G^2 k_a^2 / L^3 (Bertschinger 1987), so that x0 is a local maximum
+    of the mean peak shape; then 1 of the 60 seeds has a higher point within 20 Mpc (17 Mpc away).
+    A higher maximum far from x0 stays a legitimate outcome: the constraints barely reach there
+    (the correlation of delta_G falls as exp(-r^2 / 4 R_G^2)).
+
+    Constraints C_i = sum_k delta_k g_i(k), g_i = f_i W_G e^{ik.x0} with f = 1, i k_a, -k_a k_b;
+    the correction delta_k += (P/L^3) sum_i g_i*(k) [xi^-1 (c - C~)]_i with
+    xi_ij = sum_k (P/L^3) g_i g_j* is the mean field given the constraints (Hoffman & Ribak 1991).
     """
     if smoothing_radius_mpc <= 0:
         raise ValueError(f"smoothing_radius_mpc must be > 0, got {smoothing_radius_mpc}")
+    if mean_curvature is None:
+        mean_curvature = zero_gradient
+    if mean_curvature and not zero_gradient:
+        raise ValueError("constrain_peak: mean_curvature=True needs zero_gradient=True (the curvature of a peak)")
+    constraints = "curvature" if mean_curvature else ("gradient" if zero_gradient else "value")
     n, box = field.grid_size, field.box_mpc
     x0 = np.full(3, box / 2.0) if position_mpc is None else np.asarray(position_mpc, dtype=float)
     kx, ky, kz = _wavevectors(n, box)
     weights = _half_space_weights(n)
     power = _power_on_grid(n, box, field.sigma8, field.gamma_shape, field.h, field.spectral_index)
     window = cosmology.gaussian_window(np.sqrt(kx**2 + ky**2 + kz**2), smoothing_radius_mpc)
-    base = weights * power * window**2 / box**3  # real, >= 0
+    base = weights * power * window**2 / box**3  # real, >= 0; the half-space weights count k and -k
+    factors = _constraint_factors(kx, ky, kz, constraints)
+    # xi_ij = sum over the full k space = sum over the half space of 2 Re(f_i f_j*) (f(-k) = f(k)*)
+    xi = np.array([[float(np.sum(base * (fi * np.conj(fj)).real)) for fj in factors] for fi in factors])
+    sigma_g = math.sqrt(xi[0, 0])
 
-    # Constraint covariance: Re(g_0 g_j*) = 0 mode by mode, so xi is block diagonal.
-    sigma_g = math.sqrt(float(base.sum()))
-    n_constraints = 4 if zero_gradient else 1
-    xi = np.zeros((n_constraints, n_constraints))
-    xi[0, 0] = sigma_g**2
-    if zero_gradient:
-        ks = (kx, ky, kz)
-        for a in range(3):
-            for b in range(a, 3):
-                xi[1 + a, 1 + b] = xi[1 + b, 1 + a] = float(np.sum(base * ks[a] * ks[b]))
-
-    value, gradient = smoothed_overdensity(field, smoothing_radius_mpc, x0)
-    current = np.concatenate([[value], gradient])[:n_constraints]
-    target = np.zeros(n_constraints)
+    px, py, pz = _phase_at(n, box, x0)
+    smooth = (field.fourier / n**3) * window * px * py * pz
+    current = np.array([float(np.sum(weights * (smooth * f).real)) for f in factors])
+    target = np.zeros(len(factors))
     if peak_overdensity_z0 is None:
         if peak_height is None:
             raise ValueError("constrain_peak: give peak_height or peak_overdensity_z0")
         target[0] = peak_height * sigma_g
     else:
         target[0] = float(peak_overdensity_z0)
+    if constraints == "curvature":
+        # mean second derivatives given the value (the gradient is uncorrelated with both)
+        target[4:] = xi[4:, 0] * target[0] / xi[0, 0]
     lam = np.linalg.solve(xi, target - current)
-
-    px, py, pz = _phase_at(n, box, x0)
-    response = lam[0] * np.ones_like(kz)  # lambda_0 + sum_j lambda_j (-i k_j)
-    response = response + 0j
-    if zero_gradient:
-        response = response - 1j * (lam[1] * kx + lam[2] * ky + lam[3] * kz)
+    response = sum(lam_i * np.conj(f) for lam_i, f in zip(lam, factors))
     correction = (n**3 / box**3) * power * window * np.conj(px * py * pz) * response
     new_fourier = field.fourier + correction
     info = dict(field.info)
@@ -339,9 +453,11 @@ def constrain_peak(
         smoothing_radius_mpc=float(smoothing_radius_mpc),
         sigma_gaussian_box_z0=sigma_g,
         constraint_target_z0=float(target[0]),
-        unconstrained_value_z0=float(value),
-        unconstrained_gradient_z0=gradient.tolist(),
+        unconstrained_value_z0=float(current[0]),
+        unconstrained_gradient_z0=[float(v) for v in current[1:4]] if len(current) > 1 else None,
         zero_gradient=bool(zero_gradient),
+        mean_curvature=bool(mean_curvature),
+        peak_constraints=constraints,
     )
     return replace(field, fourier=new_fourier, info=info)
 
@@ -398,8 +514,14 @@ def _lattice_index_to_block(lattice_index: np.ndarray, grid_size: int, factor: i
     return ((ix // factor) * n_coarse + iy // factor) * n_coarse + iz // factor
 
 
-def _block_average_particles(positions, velocities, masses, lattice_index, grid_size, factor, extra=()):
-    """Average complete factor^3 blocks; masses add.  Returns arrays for the kept blocks."""
+def _block_average_particles(positions, velocities, masses, lattice_index, grid_size, factor, extra=(), period=None,
+                             hubble=0.0):
+    """Average complete factor^3 blocks; masses add.  Returns arrays for the kept blocks.
+
+    With ``period`` (the box side in the positions' unit) a block that straddles the periodic
+    wrap is averaged in the minimum image about one of its members; a member moved by a period
+    has ``hubble`` x the shift added to its velocity (the Hubble flow of its new image).
+    """
     block = _lattice_index_to_block(lattice_index, grid_size, factor)
     n_blocks = (grid_size // factor) ** 3
     counts = np.bincount(block, minlength=n_blocks)
@@ -407,6 +529,16 @@ def _block_average_particles(positions, velocities, masses, lattice_index, grid_
     keep = np.isin(block, complete)
     block_kept = np.searchsorted(complete, block[keep])
     n_out = complete.size
+    if period is not None:
+        reference = np.empty((n_out, 3))
+        reference[block_kept] = positions[keep]  # any member of each block
+        offset = positions[keep] - reference[block_kept]
+        offset -= period * np.round(offset / period)
+        shifted = reference[block_kept] + offset
+        velocities = velocities.copy()
+        velocities[keep] += hubble * (shifted - positions[keep])
+        positions = positions.copy()
+        positions[keep] = shifted
 
     def mean_of(values):
         values = values[keep]
@@ -467,8 +599,11 @@ def _degrade_ics(ics: InitialConditions, factor: int) -> InitialConditions:
     for name, index in (("dm_ids", dm_index), ("gas_ids", gas_index)):
         if index.size and (index.min() < 0 or index.max() >= n**3):
             raise ValueError(f"degrade_by_block_average: {name} do not encode lattice cells of a {n}^3 grid")
+    box = ics.parameters.get("box_comoving_mpc")
+    period = None if box is None else KPC_PER_MPC * ics.scale_factor * float(box)  # physical kpc
+    hubble = float(cosmology.hubble(ics.scale_factor, ics.h))  # km/s/kpc
     dm_block, dm_x, dm_v, dm_m, (dm_eps,) = _block_average_particles(
-        ics.dm_positions, ics.dm_velocities, ics.dm_masses, dm_index, n, factor, (ics.dm_softening,)
+        ics.dm_positions, ics.dm_velocities, ics.dm_masses, dm_index, n, factor, (ics.dm_softening,), period, hubble
     )
     gas_block, gas_x, gas_v, gas_m, (gas_u, gas_mu, gas_eps) = _block_average_particles(
         ics.gas_positions,
@@ -478,6 +613,8 @@ def _degrade_ics(ics: InitialConditions, factor: int) -> InitialConditions:
         n,
         factor,
         (ics.gas_internal_energy, ics.gas_mean_molecular_weight, ics.gas_softening),
+        period,
+        hubble,
     )
     params = dict(ics.parameters, parent_grid_size=n, block_factor=factor, grid_size=m)
     return replace(
@@ -682,41 +819,53 @@ def ics_from_zeldovich_grid(
 
 
 def make_santa_barbara_ics(
-    grid_size: int = 32,
-    seed: int = 2016,
-    z_start: float = 63.0,
-    box_comoving_mpc: float = 64.0,
-    sphere_radius_mpc: float = 32.0,
-    gamma_shape: float = 0.5,
-    sigma8: float = 0.9,
-    peak_height: float | None = 3.0,
-    smoothing_radius_mpc: float = 10.0,
-    zero_gradient: bool = False,
-    initial_temperature: float = 100.0,
-    mean_molecular_weight: float = 0.59,
+    grid_size: int = SB_DEFAULTS.grid_size,
+    seed: int = SB_DEFAULTS.seed,
+    z_start: float = SB_DEFAULTS.z_start,
+    box_comoving_mpc: float = SB_DEFAULTS.box_comoving_mpc,
+    sphere_radius_mpc: float = SB_DEFAULTS.sphere_radius_mpc,
+    gamma_shape: float = SB_DEFAULTS.gamma_shape,
+    sigma8: float = SB_DEFAULTS.sigma8,
+    peak_height: float | None = SB_DEFAULTS.peak_height,
+    smoothing_radius_mpc: float = SB_DEFAULTS.smoothing_radius_mpc,
+    zero_gradient: bool = SB_DEFAULTS.zero_gradient,
+    initial_temperature: float = SB_DEFAULTS.initial_temperature,
+    mean_molecular_weight: float = SB_DEFAULTS.mean_molecular_weight,
     softening_dm: float | None = None,
     softening_gas: float | None = None,
-    dm_fraction: float = 0.9,
+    dm_fraction: float = SB_DEFAULTS.dm_fraction,
     *,
-    h: float = 0.5,
-    spectral_index: float = 1.0,
+    h: float = SB_DEFAULTS.h,
+    spectral_index: float = SB_DEFAULTS.spectral_index,
     parent_grid_size: int | None = None,
-    peak_overdensity_z0: float | None = None,
+    peak_overdensity_z0: float | None = SB_DEFAULTS.peak_overdensity_z0,
+    mean_curvature: bool = SB_DEFAULTS.mean_curvature,
 ) -> InitialConditions:
     """Santa Barbara cluster ICs (physics.md §8): constrained SCDM field, Zel'dovich, sphere, gas/DM split.
 
-    ``grid_size`` is the lattice of the output particles; with ``parent_grid_size`` (e.g. 256 for
-    ``grid_size=128``) the field is made on the finer lattice and block-averaged, as the seed's
-    low-resolution set was.  ``peak_height=None`` gives an unconstrained realisation;
-    ``peak_overdensity_z0`` sets the smoothed central overdensity (z = 0) directly instead of
-    peak_height * sigma_G.  sigma_G is the discrete sum over the box's active modes
-    (0.558 for the defaults, whatever N >= 16; the continuous integral from k = 2 pi / L would
-    give 0.436).  Softenings
-    default to the seed's Table 1 scaled with the mean spacing (20/10 kpc at 128^3, 10/5 at 256^3);
-    set them for the "mixed" runs.  Positions: physical kpc about the sphere centre; velocities:
-    physical km/s including the Hubble flow; masses: Msun; time: EdS cosmic time in kpc/(km/s).
+    Defaults come from :data:`SB_DEFAULTS`.  ``grid_size`` is the lattice of the output particles;
+    every grid size of one seed is the same field (Fourier truncation, :func:`gaussian_random_field`).
+    With ``parent_grid_size`` (e.g. 256 for ``grid_size=128``) the field is made on the finer
+    lattice and block-averaged, as the seed's low-resolution set was.
+
+    The central peak: give exactly one of ``peak_overdensity_z0`` (the 10 Mpc-smoothed overdensity
+    at z = 0; default 1.31 = 2.35 sigma_G of the box) and ``peak_height`` (in units of sigma_G,
+    the rms of the box's own smoothed modes, 0.558 for the defaults whatever N >= 16; 3.0 is a
+    true 3 sigma peak, delta_G = 1.67).  Both None gives an unconstrained realisation.  With
+    ``zero_gradient`` and ``mean_curvature`` (defaults) the centre is a maximum of the smoothed
+    field (:func:`constrain_peak`).
+
+    Softenings default to the seed's Table 1 scaled with the mean spacing (20/10 kpc at 128^3,
+    10/5 at 256^3); set them for the "mixed" runs.  Positions: physical kpc about the sphere
+    centre; velocities: physical km/s including the Hubble flow; masses: Msun; time: EdS cosmic
+    time in kpc/(km/s).
     """
     started = _time.perf_counter()
+    if peak_height is not None and peak_overdensity_z0 is not None:
+        raise ValueError(
+            f"give one of peak_height ({peak_height}) and peak_overdensity_z0 ({peak_overdensity_z0}), "
+            "not both (set the other to None)"
+        )
     n_out = validate_grid_size(grid_size)
     n_field = n_out if parent_grid_size is None else validate_grid_size(parent_grid_size, "parent_grid_size")
     if n_field < n_out:
@@ -725,7 +874,12 @@ def make_santa_barbara_ics(
     field_ = gaussian_random_field(n_field, box_comoving_mpc, seed, sigma8, gamma_shape, h, spectral_index)
     if peak_height is not None or peak_overdensity_z0 is not None:
         field_ = constrain_peak(
-            field_, peak_height, smoothing_radius_mpc, zero_gradient, peak_overdensity_z0=peak_overdensity_z0
+            field_,
+            peak_height,
+            smoothing_radius_mpc,
+            zero_gradient,
+            peak_overdensity_z0=peak_overdensity_z0,
+            mean_curvature=mean_curvature and zero_gradient,
         )
     grid = zeldovich_displacements(field_)
     del field_
@@ -749,10 +903,38 @@ def make_santa_barbara_ics(
         gamma_shape=gamma_shape,
         h=h,
         spectral_index=spectral_index,
-        peak_height="none" if peak_height is None else peak_height,
         smoothing_radius_mpc=smoothing_radius_mpc,
         zero_gradient=zero_gradient,
+        mean_curvature=mean_curvature and zero_gradient,
         field_grid_size=n_field,
         generation_seconds=round(_time.perf_counter() - started, 3),
     )
+    ics.parameters.setdefault("peak_height", "none")
     return ics
+
+
+def box_sigma_gaussian(smoothing_radius_mpc: float = SB_DEFAULTS.smoothing_radius_mpc, *,
+                       box_mpc: float = SB_DEFAULTS.box_comoving_mpc, sigma8: float = SB_DEFAULTS.sigma8,
+                       gamma_shape: float = SB_DEFAULTS.gamma_shape, h: float = SB_DEFAULTS.h,
+                       spectral_index: float = SB_DEFAULTS.spectral_index) -> float:
+    """sigma_G of the box's active modes at z = 0 (0.558 for the defaults; the same for every N >= 16)."""
+    n = GRID_SIZE_MIN
+    zero = DensityField(n, float(box_mpc), np.zeros((n, n, n // 2 + 1), complex), 0, sigma8, gamma_shape, h,
+                        spectral_index)
+    return gaussian_sigma_of_box(zero, smoothing_radius_mpc)
+
+
+def describe_peak(peak_overdensity_z0: float | None = SB_DEFAULTS.peak_overdensity_z0,
+                  peak_height: float | None = SB_DEFAULTS.peak_height,
+                  zero_gradient: bool = SB_DEFAULTS.zero_gradient,
+                  mean_curvature: bool = SB_DEFAULTS.mean_curvature,
+                  smoothing_radius_mpc: float = SB_DEFAULTS.smoothing_radius_mpc) -> str:
+    """One line saying which central peak these settings impose, in sigma of the box's own modes."""
+    if peak_overdensity_z0 is None and peak_height is None:
+        return "central peak: none (unconstrained realisation)"
+    sigma = box_sigma_gaussian(smoothing_radius_mpc)
+    value = peak_overdensity_z0 if peak_overdensity_z0 is not None else peak_height * sigma
+    imposed = ("value, zero gradient and mean curvature" if zero_gradient and mean_curvature
+               else "value and zero gradient" if zero_gradient else "value only")
+    return (f"central peak: delta_G(z=0) = {value:.3g} on {smoothing_radius_mpc:g} Mpc = {value / sigma:.2f} "
+            f"sigma_G of the box's modes (sigma_G = {sigma:.3f}); {imposed}")
