@@ -84,27 +84,32 @@ def scene():
 
 
 def test_finder_returns_bound_plummer_clumps_with_their_masses_and_drops_the_hot_one(scene):
+    """Seed Appendix D: local particles and densities of one species, so each Plummer clump is found
+    twice, as a dark-matter clump and as a gas clump held by its own gravity (cold: 0.3 x the DF speeds)."""
     arrays, _, catalogue = scene
     sub = catalogue.substructure()
     assert not np.any(catalogue.is_host)  # the hot background is unbound: no host
-    assert len(sub) == len(CLUMPS)
+    assert len(sub) == 2 * len(CLUMPS)
+    single_species = (catalogue.n_gas == 0) | (catalogue.n_gas == catalogue.n_particles)
+    assert np.all(single_species)
     first_id = 10000  # background ids come first, then the clumps in order
     for centre, pairs, scale, _ in CLUMPS:
         members = slice(first_id, first_id + pairs)
         first_id += pairs
-        d = np.linalg.norm(catalogue.position[sub] - centre, axis=1)
-        k = sub[np.argmin(d)]
-        assert d.min() < 0.5 * scale
-        # true mass = all sampled particles of the clump; the bound set adds ~2 % of background
-        # inside it and may lose a few marginal members: 10 % (issue requirement)
-        assert catalogue.mass[k] == pytest.approx(pairs * (M_DM + M_GAS), rel=0.10)
-        assert catalogue.gas_mass[k] == pytest.approx(pairs * M_GAS, rel=0.10)
-        # mean velocity of the clump's own particles; ~2 % of hot background members (3000 km/s) shift
-        # it by ~10 km/s, far below the clump's internal dispersion (~600 km/s)
-        v_true = (np.vstack([arrays["dm"]["velocities"][members] * M_DM, arrays["gas"]["velocities"][members] * M_GAS])
-                  .sum(axis=0) / (pairs * (M_DM + M_GAS)))
-        np.testing.assert_allclose(catalogue.velocity[k], v_true, atol=30.0)
-        assert catalogue.distance[k] == pytest.approx(np.linalg.norm(centre), abs=0.5 * scale)
+        for gas, mass, species in ((False, M_DM, "dm"), (True, M_GAS, "gas")):
+            of_species = sub[(catalogue.n_gas[sub] > 0) == gas]
+            d = np.linalg.norm(catalogue.position[of_species] - centre, axis=1)
+            k = of_species[np.argmin(d)]
+            assert d.min() < 0.5 * scale
+            # true mass = all sampled particles of the clump; the bound set adds ~2 % of background
+            # inside it and may lose a few marginal members: 10 % (issue requirement)
+            assert catalogue.mass[k] == pytest.approx(pairs * mass, rel=0.10)
+            assert catalogue.gas_mass[k] == (catalogue.mass[k] if gas else 0.0)
+            # mean velocity of the clump's own particles; ~2 % of hot background members (3000 km/s)
+            # shift it by ~10 km/s, far below the clump's internal dispersion (~600 km/s)
+            v_true = arrays[species]["velocities"][members].mean(axis=0)
+            np.testing.assert_allclose(catalogue.velocity[k], v_true, atol=30.0)
+            assert catalogue.distance[k] == pytest.approx(np.linalg.norm(centre), abs=0.5 * scale)
     hot_distance = np.linalg.norm(catalogue.position[sub] - HOT[0], axis=1)
     assert np.all(hot_distance > 5 * HOT[2])
 
@@ -112,7 +117,7 @@ def test_finder_returns_bound_plummer_clumps_with_their_masses_and_drops_the_hot
 def test_mass_functions_and_stacking(scene):
     _, _, catalogue = scene
     (m_all, n_all), (m_gas, _) = substructure_mass_functions(catalogue)
-    assert list(n_all) == [1, 2, 3] and np.all(np.diff(m_all) < 0)
+    assert list(n_all) == [1, 2, 3, 4, 5, 6] and np.all(np.diff(m_all) < 0)
     assert m_gas[0] == pytest.approx(1500 * M_GAS, rel=0.10)
     m, n = cumulative_mass_function([3.0, 1.0, 2.0, 0.0])
     assert list(m) == [3.0, 2.0, 1.0] and list(n) == [1, 2, 3]
@@ -156,3 +161,43 @@ def test_no_clumps_gives_an_empty_catalogue_with_warning():
     assert substructure_mass_functions(catalogue)[0][0].size == 0
     with pytest.warns(AnalysisWarning, match="undefined"):
         assert len(find_clumps(make_snapshot(arrays["gas"], arrays["dm"]), np.zeros(3), math.nan)) == 0
+
+
+def test_species_linking_splits_what_any_species_linking_merges(scene):
+    """The two linking choices on the same scene: any-species links over the summed density (the
+    earlier variant) find three mixed clumps of gas + DM; the seed's same-species local particles
+    find each clump once per species (the previous test)."""
+    arrays, snap, paper = scene
+    mixed = find_clumps(snap, np.zeros(3), 1.2 * BACKGROUND_RADIUS, linking="all", saddle="smaller", n_link=32)
+    sub = mixed.substructure()
+    assert len(sub) == len(CLUMPS) and len(paper.substructure()) == 2 * len(CLUMPS)
+    for centre, pairs, _, _ in CLUMPS:
+        k = sub[np.argmin(np.linalg.norm(mixed.position[sub] - centre, axis=1))]
+        assert mixed.mass[k] == pytest.approx(pairs * (M_DM + M_GAS), rel=0.10)
+        assert mixed.gas_mass[k] == pytest.approx(pairs * M_GAS, rel=0.10)
+    with pytest.raises(ValueError, match="linking"):
+        find_clumps(snap, np.zeros(3), 100.0, linking="gas")
+
+
+def test_saddle_registers_both_groups_or_only_the_smaller():
+    """A line of 41 particles, each linked to its two neighbours, density with a peak at x = 10
+    (group 0..20, the larger) and one at x = 31 (group 22..40) and a saddle at x = 21.  Seed
+    Appendix D registers both groups at the saddle; the smaller-only rule never registers the
+    larger group on its own (only the whole line at the end)."""
+    from disph.analysis.clumps import _sweep
+
+    x = np.arange(41)
+    density = np.where(x <= 20, 10.0 - 0.3 * np.abs(x - 10), 9.0 - 0.3 * np.abs(x - 31))
+    density[21] = 1.0
+    order = np.argsort(-density, kind="stable")
+    rank = np.empty(x.size, np.int64)
+    rank[order] = np.arange(x.size)
+    neighbours = np.stack([x - 1, x + 1], axis=1)
+    neighbours[(neighbours < 0) | (neighbours >= x.size)] = -1
+
+    def candidates(register_both):
+        heads, lengths, chain, position = _sweep(order, rank, neighbours, 3, register_both)
+        return sorted((int(x[chain[position[h]:position[h] + n]].min()), int(n)) for h, n in zip(heads, lengths))
+
+    assert candidates(True) == [(0, 21), (0, 41), (22, 19)]  # (first particle, length)
+    assert candidates(False) == [(0, 41), (22, 19)]

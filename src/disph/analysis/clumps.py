@@ -3,28 +3,29 @@
 Steps (physics.md §9.4), for all particles within a radius (R200) of the centre:
 
 1. Densities per species from the 128 nearest particles of the same species
-   (gas from gas, dark matter from dark matter, seed Eq. 4 with Wendland C4).
-   The sweep orders particles by the local total matter density
-   rho_gas(x_i) + rho_dm(x_i), both species' gather estimates taken at the
-   particle's position **[choice]**: the seed compares "densities" without saying how a
-   gas density and a DM density compare; summing them puts both species on one field,
-   so that gas sitting in a DM subhalo joins it.
-2. Descending-density sweep over the ``n_link`` (default 32) nearest particles of
-   any species **[choice]**: among the already-processed (denser) ones, take the two
-   densest.  None → new group (a peak); only one, or both in one group → join it;
-   two different groups → saddle point: the smaller group is registered as a clump
-   candidate (if it has at least ``min_particles``), the two are merged and the
-   particle joins.  Registering only the smaller group follows common SUBFIND
-   practice: the larger keeps growing and is registered when it is the smaller
-   partner of a later saddle or at the end (the whole group), which avoids nested
-   near-copies of the host.  Groups are linked lists, so a candidate is stored as a
-   (head, length) segment of the final chain order.
+   (gas from gas, dark matter from dark matter, seed Eq. 4 with Wendland C4); these 128
+   are the particle's "local particles".
+2. Descending-density sweep: each particle is compared with its local particles, i.e. the
+   ``n_link`` = 128 nearest of its own species, by its own species' density.  Among the
+   already-processed (denser) ones, take the two densest.  None → new group (a peak); only one,
+   or both in one group → join it; two different groups → saddle point: **both** groups are
+   registered as clump candidates (if they have at least ``min_particles``), the two are merged
+   and the particle joins.  Gas and dark matter therefore form separate groups, as in the
+   seed: a baryonic clump is one held together by its own gas (seed Fig. 25).  Groups are linked
+   lists, so a candidate is stored as a (head, length) segment of the final chain order.
+   ``linking="all"`` with ``saddle="smaller"`` and ``n_link=32`` is the earlier variant of this
+   module (any-species links, ordering by the summed density rho_gas + rho_dm, only the smaller
+   group registered at a saddle), kept for comparison.
 3. Iterative unbinding of every candidate (mean velocity removed, members' own
    softened potential, at most 10 % of the members removed per pass).
 4. Candidates with at least ``min_particles`` bound particles are kept; every particle
    belongs to the smallest kept clump containing it (processing by increasing size).
    What a larger candidate keeps after its smaller clumps are taken out is unbound
-   again on its own, and dropped if fewer than ``min_particles`` remain bound.
+   again on its own, and dropped if fewer than ``min_particles`` remain bound.  A candidate
+   that is a later, larger copy of a kept group of the same peak (same head: the larger partner
+   registered again at a later saddle or at the end) replaces that copy when its own bound part
+   is at least as large **[choice]**, so a peak is one clump at its largest bound extent, not
+   a nest of near-copies.
 
 Units: kpc, Msun, km/s.
 """
@@ -43,23 +44,28 @@ from .sph import DEFAULT_NEIGHBOURS, gather_density, query_workers, species_tree
 from .thermo import gas_entropy
 
 DEFAULT_MIN_PARTICLES = 64
-DEFAULT_LINK_NEIGHBOURS = 32
+DEFAULT_LINK_NEIGHBOURS = DEFAULT_NEIGHBOURS
+LINKING_CHOICES = ("species", "all")
+SADDLE_CHOICES = ("both", "smaller")
 UNBINDING_THETA = 0.7
 """Tree opening angle for unbinding: potential errors ~1e-3 |phi| only matter for members with
 |E| < 1e-3 |phi|, which is immaterial for a bound/unbound decision."""
 
 
 @nb.njit(cache=True)
-def _sweep(order, rank, neighbours, min_length):
-    """Excursion-set sweep.  Returns (candidate heads, candidate lengths, chain order, chain position)."""
+def _sweep(order, rank, neighbours, min_length, register_both):
+    """Excursion-set sweep.  Returns (candidate heads, candidate lengths, chain order, chain position).
+
+    At a saddle both groups are registered if ``register_both``, else only the smaller.
+    """
     n = order.shape[0]
     n_k = neighbours.shape[1]
     head = np.full(n, -1, np.int64)
     nxt = np.full(n, -1, np.int64)
     tail = np.zeros(n, np.int64)
     length = np.zeros(n, np.int64)
-    cand_head = np.empty(n, np.int64)
-    cand_len = np.empty(n, np.int64)
+    cand_head = np.empty(2 * n, np.int64)
+    cand_len = np.empty(2 * n, np.int64)
     n_cand = 0
     for r in range(n):
         i = order[r]
@@ -95,6 +101,10 @@ def _sweep(order, rank, neighbours, min_length):
             if length[hb] >= min_length:
                 cand_head[n_cand] = hb
                 cand_len[n_cand] = length[hb]
+                n_cand += 1
+            if register_both and length[ha] >= min_length:
+                cand_head[n_cand] = ha
+                cand_len[n_cand] = length[ha]
                 n_cand += 1
             nxt[tail[ha]] = hb
             tail[ha] = tail[hb]
@@ -200,22 +210,28 @@ def find_clumps(snap, centre, radius: float, *, n_neighbours: int = DEFAULT_NEIG
                 n_link: int = DEFAULT_LINK_NEIGHBOURS, min_particles: int = DEFAULT_MIN_PARTICLES,
                 max_unbind_fraction: float = 0.1, softening_dm: float = DEFAULT_SOFTENING_DM,
                 softening_gas: float = DEFAULT_SOFTENING_GAS, theta: float = UNBINDING_THETA,
-                cluster_centre=None, host_fraction: float = 0.1) -> ClumpCatalogue:
+                cluster_centre=None, host_fraction: float = 0.1, linking: str = "species",
+                saddle: str = "both") -> ClumpCatalogue:
     """Find self-bound clumps among the particles within ``radius`` (kpc, normally R200) of ``centre``.
 
-    ``cluster_centre`` (default ``centre``) is the point distances are measured from.  The most
-    massive clump is flagged as the host (the cluster itself) when its density peak lies within
-    ``host_fraction * radius`` of ``cluster_centre``.  Returns an empty catalogue with a warning
-    when nothing qualifies.
+    ``linking``: ``"species"`` (seed Appendix D: local particles and densities of the particle's own
+    species) or ``"all"`` (any-species links, summed density); ``saddle``: ``"both"`` (seed) or
+    ``"smaller"`` groups registered at a saddle.  ``cluster_centre`` (default ``centre``) is the
+    point distances are measured from.  The most massive clump is flagged as the host (the cluster
+    itself) when its density peak lies within ``host_fraction * radius`` of ``cluster_centre``.
+    Returns an empty catalogue with a warning when nothing qualifies.
     """
     centre = np.asarray(centre, dtype=np.float64)
     cluster_centre = centre if cluster_centre is None else np.asarray(cluster_centre, dtype=np.float64)
     meta = dict(cluster_centre=cluster_centre, radius=radius, redshift=snap.redshift, time_gyr=snap.time_gyr)
+    if linking not in LINKING_CHOICES or saddle not in SADDLE_CHOICES:
+        raise ValueError(f"linking must be one of {LINKING_CHOICES} (got {linking!r}) and saddle one of "
+                         f"{SADDLE_CHOICES} (got {saddle!r})")
     if not (np.isfinite(radius) and radius > 0 and np.all(np.isfinite(centre))):
         warn(f"clump finder skipped: radius {radius!r} or centre {centre!r} undefined; no clumps")
         return ClumpCatalogue.empty(**meta)
-    if min_particles < 2 or not 0 < max_unbind_fraction <= 1:
-        raise ValueError("min_particles must be >= 2 and max_unbind_fraction in (0, 1]")
+    if min_particles < 2 or not 0 < max_unbind_fraction <= 1 or n_link < 2:
+        raise ValueError("min_particles and n_link must be >= 2 and max_unbind_fraction in (0, 1]")
 
     # ---- particles inside the radius, gas first ----
     blocks = []
@@ -235,9 +251,7 @@ def find_clumps(snap, centre, radius: float, *, n_neighbours: int = DEFAULT_NEIG
     is_gas = np.concatenate([np.full(b[2].size, b[1]) for b in blocks])
     ids = np.concatenate([b[0].particle_ids[b[2]] for b in blocks])
 
-    # ---- step 1: per-species densities, summed into the local matter density ----
-    # The same queries give each particle's n_link nearest of each species; the n_link nearest
-    # of any species are among them, so the linking lists need no extra search.
+    # ---- step 1: per-species densities; the same queries give each particle's nearest of each species ----
     subset_index = {}
     offset = 0
     for part, part_is_gas, sel in blocks:
@@ -245,9 +259,11 @@ def find_clumps(snap, centre, radius: float, *, n_neighbours: int = DEFAULT_NEIG
         lookup[sel] = offset + np.arange(sel.size)
         subset_index[part_is_gas] = lookup
         offset += sel.size
-    density = np.zeros(n_total)
-    near_dist = np.full((n_total, 2 * (n_link + 1)), np.inf)
-    near_idx = np.full((n_total, 2 * (n_link + 1)), -1, dtype=np.int64)
+    own_density = np.zeros(n_total)
+    total_density = np.zeros(n_total)
+    n_columns = 2 * (n_link + 1) if linking == "all" else n_link + 1
+    near_dist = np.full((n_total, n_columns), np.inf)
+    near_idx = np.full((n_total, n_columns), -1, dtype=np.int64)
     known_gas_density = None
     if snap.gas is not None:
         known_gas_density = snap.gas.density if snap.gas.density is not None else snap.cache.get("gas_density")
@@ -257,7 +273,7 @@ def find_clumps(snap, centre, radius: float, *, n_neighbours: int = DEFAULT_NEIG
         rows = slice(offset, offset + sel.size)
         column = 0
         for other, other_is_gas in ((snap.gas, True), (snap.dm, False)):
-            if other is None:
+            if other is None or (linking == "species" and other_is_gas != part_is_gas):
                 continue
             tree = species_tree(snap, "gas" if other_is_gas else "dm")
             if other_is_gas == part_is_gas and part_is_gas and known_gas_density is not None:
@@ -265,9 +281,11 @@ def find_clumps(snap, centre, radius: float, *, n_neighbours: int = DEFAULT_NEIG
                 dist, idx = tree.query(points, k=min(n_link + 1, other.count), workers=query_workers())
                 dist, idx = dist.reshape(sel.size, -1), idx.reshape(sel.size, -1)
             else:
-                rho, _, _, dist, idx = gather_density(other.positions, other.masses, points, n_neighbours, tree=tree,
-                                                      keep_nearest=n_link + 1)
-            density[rows] += rho
+                rho, _, _, dist, idx = gather_density(other.positions, other.masses, points,
+                                                      max(n_neighbours, n_link), tree=tree, keep_nearest=n_link + 1)
+            total_density[rows] += rho
+            if other_is_gas == part_is_gas:
+                own_density[rows] = rho
             width = dist.shape[1]
             near_dist[rows, column:column + width] = dist
             near_idx[rows, column:column + width] = subset_index[other_is_gas][idx]
@@ -275,11 +293,12 @@ def find_clumps(snap, centre, radius: float, *, n_neighbours: int = DEFAULT_NEIG
         offset += sel.size
 
     # ---- step 2: sweep ----
+    density = own_density if linking == "species" else total_density
     order = np.argsort(-density, kind="stable")
     rank = np.empty(n_total, np.int64)
     rank[order] = np.arange(n_total)
     neighbours = _merge_neighbours(near_dist, near_idx, n_link)
-    cand_head, cand_len, chain, chain_pos = _sweep(order, rank, neighbours, min_particles)
+    cand_head, cand_len, chain, chain_pos = _sweep(order, rank, neighbours, min_particles, saddle == "both")
     pairs = np.unique(np.stack([cand_len, cand_head], axis=1), axis=0)  # ascending length, no duplicates
     n_candidates = int(pairs.shape[0])
 
@@ -293,27 +312,35 @@ def find_clumps(snap, centre, radius: float, *, n_neighbours: int = DEFAULT_NEIG
                            max_fraction=max_unbind_fraction, min_count=min_particles, theta=theta,
                            return_potential=True)
         if np.count_nonzero(mask) >= min_particles:
-            bound_sets.append((members[mask], phi[mask]))
+            bound_sets.append((head, members[mask], phi[mask]))
 
-    # ---- step 4: exclusive membership, smallest first ----
-    bound_sets.sort(key=lambda item: item[0].size)
-    claimed = np.zeros(n_total, dtype=bool)
-    clumps = []
-    for members, phi in bound_sets:
-        taken = claimed[members]
+    # ---- step 4: exclusive membership, smallest first; a later copy of the same peak replaces the earlier ----
+    bound_sets.sort(key=lambda item: item[1].size)
+    owner = np.full(n_total, -1, dtype=np.int64)  # index into `kept` of the clump holding each particle
+    kept = []  # (head, members) or None once replaced
+    for head, members, phi in bound_sets:
+        holders = owner[members]
+        same_peak = [k for k in np.unique(holders[holders >= 0]) if kept[k][0] == head]
+        released = np.isin(holders, same_peak)
+        taken = (holders >= 0) & ~released
         own = members[~taken]
         if min_particles <= own.size < members.size:
-            # smaller clumps took part of it: what is left must be self-bound on its own; its
-            # potential is the candidate's minus that of the particles taken away
+            # smaller clumps of other peaks took part of it: what is left must be self-bound on its
+            # own; its potential is the candidate's minus that of the particles taken away
             lost = members[taken]
             phi_own = phi[~taken] - potential_from_sources(positions[lost], masses[lost], eps2[lost],
                                                            positions[own], eps2[own], theta)
             own = own[unbind(positions[own], velocities[own], masses[own], eps2[own],
                              max_fraction=max_unbind_fraction, min_count=min_particles, theta=theta,
                              initial_potential=phi_own)]
-        if own.size >= min_particles:
-            clumps.append(own)
-            claimed[own] = True
+        previous = sum(kept[k][1].size for k in same_peak)
+        if own.size >= min_particles and own.size >= previous:
+            for k in same_peak:
+                owner[kept[k][1]] = -1
+                kept[k] = None
+            owner[own] = len(kept)
+            kept.append((head, own))
+    clumps = [entry[1] for entry in kept if entry is not None]
     if not clumps:
         warn(f"no self-bound clump with >= {min_particles} particles within {radius:.4g} kpc "
              f"({n_candidates} candidates examined)")
