@@ -66,7 +66,9 @@ class SantaBarbaraConfig:
     below ``softening_physical_below_z`` and fixed in comoving units above it (so that at
     z = 63 they stay below the particle spacing; set it to ``z_start`` for softenings
     physical throughout); ``max_step_fraction``: largest
-    step as a fraction of cosmic time (physics.md §7.2); ``checkpoint_minutes``: wall time
+    step as a fraction of cosmic time (physics.md §7.2); ``fast``: separate gravity and hydro
+    steps for the gas (FAST, Saitoh & Makino 2010, as the seed's SB runs, §3.2; physics.md §7.5);
+    ``checkpoint_minutes``: wall time
     between checkpoints.
     """
 
@@ -87,6 +89,7 @@ class SantaBarbaraConfig:
     acceleration_eta: float = 0.025
     max_step_fraction: float = 0.02
     limiter: bool = True
+    fast: bool = True
     neighbours: float = 128.0
     neighbour_tolerance: float = 8.0
     softening_physical_below_z: float = 3.0
@@ -175,7 +178,8 @@ def build_simulation(config: SantaBarbaraConfig) -> Simulation:
                                         alpha_max=config.conductivity_alpha_max or 1.0),
     )
     timestep = TimeSettings(courant=config.courant, acceleration_eta=config.acceleration_eta,
-                            max_step_fraction=config.max_step_fraction, individual=True, limiter=config.limiter)
+                            max_step_fraction=config.max_step_fraction, individual=True, limiter=config.limiter,
+                            fast=config.fast)
     gravity = TreeGravity(G=ASTRO_UNITS.gravitational_constant, theta=config.theta)
     sim = Simulation(gas, hydro, time=float(ics.time), dm=dm, gravity=gravity, timestep=timestep)
     apply_softening(sim, config, config.z_start)

@@ -1,6 +1,5 @@
 """One cluster at every resolution: nested white noise, the peak constraint, one set of defaults, mixed runs."""
 
-import argparse
 import dataclasses
 import inspect
 import math
@@ -39,8 +38,8 @@ def _field_from_displacement(grid: sb.ZeldovichGrid) -> np.ndarray:
 def _default_grid(n: int, seed: int = sb.SB_DEFAULTS.seed, **constraint) -> sb.ZeldovichGrid:
     d = sb.SB_DEFAULTS
     field = sb.gaussian_random_field(n, d.box_comoving_mpc, seed, d.sigma8, d.gamma_shape, d.h, d.spectral_index)
-    options = dict(peak_height=d.peak_height, zero_gradient=d.zero_gradient,
-                   peak_overdensity_z0=d.peak_overdensity_z0, mean_curvature=d.mean_curvature)
+    options = {"peak_height": d.peak_height, "zero_gradient": d.zero_gradient,
+               "peak_overdensity_z0": d.peak_overdensity_z0, "mean_curvature": d.mean_curvature}
     options.update(constraint)
     field = sb.constrain_peak(field, smoothing_radius_mpc=d.smoothing_radius_mpc, **options)
     return sb.zeldovich_displacements(field)
@@ -254,7 +253,6 @@ def test_mixed_resolution_from_the_main_job(tmp_path):
     assert np.all(FakeSimulation.dm.softening == 80.0) and np.all(FakeSimulation.gas.softening == 40.0)
     with pytest.raises(ValueError, match="softening_grid_size"):
         cosmological_run.SantaBarbaraConfig(softening_grid_size=24)
-    assert isinstance(parser, argparse.ArgumentParser)
 
 
 def test_softening_schedule_of_the_santa_barbara_run():

@@ -4,10 +4,14 @@ Pipeline (each step is a public function, so tests and the degraded 128^3 set ca
 
 1. :func:`gaussian_random_field` - a Gaussian random field of the linear z = 0 overdensity on a
    periodic N^3 lattice, box L = 64 Mpc comoving, SCDM spectrum P(k) = A k T_BBKS^2(k)
-   normalised to sigma_8 (:mod:`disph.ics.cosmology`).
-2. :func:`constrain_peak` - Hoffman & Ribak (1991) constraint so that the field smoothed with a
-   Gaussian of radius R_G = 10 Mpc equals nu sigma_G at the box centre, where sigma_G is the rms of
-   the *box's* modes (physics.md §8.1-8.2); optionally also zero gradient there (a true peak).
+   normalised to sigma_8 (:mod:`disph.ics.cosmology`).  The white noise is drawn mode by mode
+   from the seed and the integer wavevector, so every N of one seed is the same field
+   (Fourier truncation).
+2. :func:`constrain_peak` - Hoffman & Ribak (1991) constraints so that the field smoothed with a
+   Gaussian of radius R_G = 10 Mpc has the requested value at the box centre, zero gradient and
+   the mean curvature of such a peak there (a maximum).  The default delta_G(z=0) = 1.31 is
+   2.35 sigma_G of the *box's* modes (sigma_G = 0.558), not 3 sigma; ``peak_height=3`` gives a
+   true 3 sigma peak (physics.md §8.1-8.2).  Defaults of the whole pipeline: :data:`SB_DEFAULTS`.
 3. :func:`zeldovich_displacements` - psi_k = i k delta_k / k^2 (so delta = -div psi).
 4. :func:`degrade_by_block_average` - optional 2x2x2 block averaging (256^3 -> 128^3 as in the seed).
 5. :func:`ics_from_zeldovich_grid` - Zel'dovich positions and growing-mode velocities at z_start,
@@ -295,7 +299,7 @@ def mode_white_noise(seed: int, nx, ny, nz) -> np.ndarray:
     packed = np.zeros(nx.shape, dtype=np.uint64)
     for component in (nx, ny, nz):
         packed = (packed << np.uint64(21)) | (sign * component + _WAVENUMBER_OFFSET).astype(np.uint64)
-    key = _splitmix64(np.full(nx.shape, np.uint64(int(seed) & 0xFFFFFFFFFFFFFFFF)))
+    key = _splitmix64(np.array([int(seed) & 0xFFFFFFFFFFFFFFFF], dtype=np.uint64))[0]
     first = _splitmix64(key ^ packed)
     second = _splitmix64(first ^ key)
     amplitude = np.sqrt(-np.log(_unit_interval(first)))
