@@ -20,7 +20,12 @@ from .gravity.solver import TreeGravity
 from .hydro.conductivity import ConductivityParams
 from .hydro.engine import HydroConfig
 from .hydro.viscosity import ViscosityParams
-from .ics.santa_barbara import make_santa_barbara_ics
+from .ics.santa_barbara import (
+    SB_DEFAULTS,
+    default_softening,
+    make_santa_barbara_ics,
+    validate_grid_size,
+)
 from .interrupts import RunInterrupted, SignalStop, StopRequest
 from .io.checkpoint import load_checkpoint, save_checkpoint
 from .io.snapshot import write_snapshot
@@ -51,25 +56,34 @@ class SantaBarbaraConfig:
     the sphere); ``scheme``: ``"ssph"`` or ``"disph"``; ``conductivity_alpha_max``: switch on
     artificial conductivity with this alpha_AC,max (None = off); ``peak_overdensity_z0``:
     smoothed linear overdensity of the central peak at z = 0 (physics.md §8.1: 1.31, i.e.
-    0.0204 at z = 63); ``output_redshifts``: None = :func:`default_output_redshifts`;
+    0.0204 at z = 63; 2.35 sigma of the box's modes), or ``peak_height`` in sigma of the box's
+    modes instead (3.0: a true 3 sigma peak; give one of the two); ``softening_grid_size``: take
+    the softenings of this lattice's resolution (None = ``grid_size``) for the seed's mixed runs:
+    more particles than the softening's lattice is high mass / low spatial resolution, fewer is
+    low mass / high spatial resolution (seed §3.1, Table 1); IC defaults come from
+    :data:`disph.ics.santa_barbara.SB_DEFAULTS`; ``output_redshifts``: None = :func:`default_output_redshifts`;
     softenings in physical kpc (None = 20/10 kpc x 128/N), held fixed in physical units
     below ``softening_physical_below_z`` and fixed in comoving units above it (so that at
     z = 63 they stay below the particle spacing; set it to ``z_start`` for softenings
     physical throughout); ``max_step_fraction``: largest
-    step as a fraction of cosmic time (physics.md §7.2); ``checkpoint_minutes``: wall time
-    between checkpoints (besides the one written at every snapshot).  ``ics``: an IC file
-    (disph, GADGET binary or GADGET/SWIFT HDF5, see :mod:`disph.io.initial_conditions`) to run
-    instead of generating the ICs, read with ``ics_options`` (the [initial_conditions] keys);
-    ``z_start`` and ``grid_size`` then come from the file.
+    step as a fraction of cosmic time (physics.md §7.2); ``fast``: separate gravity and hydro
+    steps for the gas (FAST, Saitoh & Makino 2010, as the seed's SB runs, §3.2; physics.md §7.5);
+    ``checkpoint_minutes``: wall time between checkpoints (besides the one written at every
+    snapshot).  ``ics``: an IC file (disph, GADGET binary or GADGET/SWIFT HDF5, see
+    :mod:`disph.io.initial_conditions`) to run instead of generating the ICs, read with
+    ``ics_options`` (the [initial_conditions] keys); ``z_start`` and ``grid_size`` then come
+    from the file.
     """
 
-    grid_size: int = 16
-    seed: int = 2016
+    grid_size: int = SB_DEFAULTS.grid_size
+    seed: int = SB_DEFAULTS.seed
     scheme: str = "disph"
     conductivity_alpha_max: float | None = None
-    z_start: float = 63.0
+    z_start: float = SB_DEFAULTS.z_start
     z_end: float = 0.0
-    peak_overdensity_z0: float | None = 1.31
+    peak_overdensity_z0: float | None = SB_DEFAULTS.peak_overdensity_z0
+    peak_height: float | None = SB_DEFAULTS.peak_height
+    softening_grid_size: int | None = None
     output_redshifts: list | None = None
     softening_dm: float | None = None
     softening_gas: float | None = None
@@ -78,6 +92,7 @@ class SantaBarbaraConfig:
     acceleration_eta: float = 0.025
     max_step_fraction: float = 0.02
     limiter: bool = True
+    fast: bool = True
     neighbours: float = 128.0
     neighbour_tolerance: float = 8.0
     softening_physical_below_z: float = 3.0
@@ -92,6 +107,11 @@ class SantaBarbaraConfig:
             raise ValueError(f"scheme must be 'ssph' or 'disph', got {self.scheme!r}")
         if self.z_end < 0 or self.z_end >= self.z_start:
             raise ValueError(f"need 0 <= z_end < z_start, got z_end={self.z_end}, z_start={self.z_start}")
+        if self.softening_grid_size is not None:
+            validate_grid_size(self.softening_grid_size, "softening_grid_size")
+        if self.peak_overdensity_z0 is not None and self.peak_height is not None:
+            raise ValueError(f"give one of peak_overdensity_z0 ({self.peak_overdensity_z0}) and peak_height "
+                             f"({self.peak_height}), not both")
         if self.output_redshifts is not None:
             z = [float(v) for v in self.output_redshifts]
             if any(b >= a for a, b in zip(z, z[1:])):
@@ -101,9 +121,12 @@ class SantaBarbaraConfig:
 
     @property
     def label(self) -> str:
+        label = self.scheme
         if self.conductivity_alpha_max is not None:
-            return f"{self.scheme}_ac{self.conductivity_alpha_max:g}"
-        return self.scheme
+            label = f"{label}_ac{self.conductivity_alpha_max:g}"
+        if self.softening_grid_size is not None and self.softening_grid_size != self.grid_size:
+            label = f"{label}_eps{self.softening_grid_size}"  # mixed resolution
+        return label
 
 
 def _check_config_values(config: SantaBarbaraConfig) -> None:
@@ -144,10 +167,9 @@ def softening_factor(redshift: float, physical_below_z: float) -> float:
 
 def apply_softening(sim: Simulation, config: SantaBarbaraConfig, redshift: float) -> None:
     """Set every particle's softening for ``redshift`` (constant within a species)."""
-    from .ics.santa_barbara import default_softening
-
-    eps_dm, eps_gas = default_softening(config.grid_size) if (config.softening_dm is None or
-                                                              config.softening_gas is None) else (None, None)
+    eps_dm, eps_gas = None, None
+    if config.softening_dm is None or config.softening_gas is None:
+        eps_dm, eps_gas = default_softening(config.softening_grid_size or config.grid_size)
     eps_dm = config.softening_dm if config.softening_dm is not None else eps_dm
     eps_gas = config.softening_gas if config.softening_gas is not None else eps_gas
     factor = softening_factor(redshift, config.softening_physical_below_z)
@@ -166,6 +188,7 @@ def initial_conditions_for(config: SantaBarbaraConfig):
         ics = make_santa_barbara_ics(
             grid_size=config.grid_size, seed=config.seed, z_start=config.z_start, softening_dm=config.softening_dm,
             softening_gas=config.softening_gas, peak_overdensity_z0=config.peak_overdensity_z0,
+            peak_height=config.peak_height,
         )
         return ics, config
     from .io.initial_conditions import load_initial_conditions
@@ -214,7 +237,8 @@ def simulation_from_ics(ics, config: SantaBarbaraConfig) -> Simulation:
                                         alpha_max=config.conductivity_alpha_max or 1.0),
     )
     timestep = TimeSettings(courant=config.courant, acceleration_eta=config.acceleration_eta,
-                            max_step_fraction=config.max_step_fraction, individual=True, limiter=config.limiter)
+                            max_step_fraction=config.max_step_fraction, individual=True, limiter=config.limiter,
+                            fast=config.fast)
     gravity = TreeGravity(G=ASTRO_UNITS.gravitational_constant, theta=config.theta)
     sim = Simulation(gas, hydro, time=float(ics.time), dm=dm, gravity=gravity, timestep=timestep)
     apply_softening(sim, config, config.z_start)
@@ -239,7 +263,7 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
     out = Path(config.output)
     out.mkdir(parents=True, exist_ok=True)
     checkpoint = out / "checkpoint.hdf5"
-    h = DEFAULT_H
+    h = SB_DEFAULTS.h
     if restart:
         sim, metadata = load_checkpoint(checkpoint)
         saved = metadata.get("config", {})
