@@ -3,7 +3,7 @@
 import numpy as np
 
 from disph.cosmological_run import SantaBarbaraConfig, build_simulation
-from disph.ics import cosmology
+from disph import cosmology
 
 
 def _short_run(fast: bool):
