@@ -10,6 +10,8 @@ from disph.hydro.engine import HydroConfig
 from disph.ics.problems import evrard_collapse
 from disph.simulation import Simulation, TimeSettings
 
+pytestmark = pytest.mark.slow  # a physics run of a minute or more (see pyproject markers)
+
 T_END = 3.0
 
 

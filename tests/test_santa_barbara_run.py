@@ -9,6 +9,8 @@ import pytest
 from disph.analysis import find_cluster, load_snapshot
 from disph.cosmological_run import SantaBarbaraConfig, run_santa_barbara
 
+pytestmark = pytest.mark.slow  # a physics run of a minute or more (see pyproject markers)
+
 
 @pytest.fixture(scope="module", params=["ssph", "disph"])
 def finished_run(request, tmp_path_factory):

@@ -9,6 +9,8 @@ from disph.hydro.engine import HydroConfig
 from disph.ics.problems import sedov_3d
 from disph.simulation import Simulation, TimeSettings
 
+pytestmark = pytest.mark.slow  # a physics run of a minute or more (see pyproject markers)
+
 
 def swept_radius(gas, exact_radius, t, gamma, centre=0.5):
     """Radius of the sphere holding the mass already set moving by the blast: particles whose

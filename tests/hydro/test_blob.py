@@ -11,6 +11,8 @@ from disph.hydro.engine import HydroConfig
 from disph.ics.instabilities import blob, cold_cloud_mass, temperature
 from disph.simulation import Simulation
 
+pytestmark = pytest.mark.slow  # a physics run of a minute or more (see pyproject markers)
+
 # 2D cylindrical cloud, 3 ambient spacings per cloud radius (cloud: 276 particles, 892 in
 # all) in a 6 x 12 cloud-radius tunnel; chi = 10, Mach 2.7.  t_KH = 2.90 time units.
 RESOLUTION = 3

@@ -11,6 +11,8 @@ from disph.ics.instabilities import growth_rate_fit, kelvin_helmholtz, kh_mode_a
 from disph.neighbours import NeighbourSettings
 from disph.simulation import Simulation
 
+pytestmark = pytest.mark.slow  # a physics run of a minute or more (see pyproject markers)
+
 RESOLUTION = 48  # particles per unit length in the light gas: 3458 equal-mass particles
 # 64 neighbours in 2D (physics.md §1.3 allows 32-50; Wendland C4 is pairing-stable at 64).
 # Measured growth rates over 0.015 <= M <= 0.06 (reference 2.832):

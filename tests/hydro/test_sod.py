@@ -8,6 +8,8 @@ from disph.hydro.engine import HydroConfig
 from disph.ics.problems import sod_tube_3d
 from disph.simulation import Simulation
 
+pytestmark = pytest.mark.slow  # a physics run of a minute or more (see pyproject markers)
+
 
 def run_sod(resolution, scheme):
     problem = sod_tube_3d(resolution)

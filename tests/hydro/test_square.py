@@ -8,6 +8,8 @@ from disph.hydro.engine import HydroConfig
 from disph.ics.problems import hydrostatic_square
 from disph.simulation import Simulation
 
+pytestmark = pytest.mark.slow  # a physics run of a minute or more (see pyproject markers)
+
 
 def run_square(scheme, resolution=32, t_end=1.0):
     problem = hydrostatic_square(resolution, t_end=t_end)
