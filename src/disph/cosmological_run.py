@@ -106,7 +106,7 @@ def _gas_fields(sim: Simulation, h: float, redshift: float) -> dict:
         * gas.internal_energy
     rho_mpc = gas.density * 1e9  # Msun/kpc^3 -> Msun/Mpc^3
     return {
-        "positions": gas.positions, "velocities": gas.velocities, "masses": gas.masses, "ids": gas.ids,
+        "positions": gas.positions, "velocities": gas.velocities, "masses": gas.masses, "particle_ids": gas.ids,
         "smoothing_length": gas.smoothing_length, "internal_energy": gas.internal_energy, "density": gas.density,
         "density_scheme": gas.density_scheme, "pressure": gas.pressure, "temperature": temperature,
         "entropy": np.log(temperature) - (2.0 / 3.0) * np.log(rho_mpc),  # seed Eq. 7
@@ -117,7 +117,7 @@ def _gas_fields(sim: Simulation, h: float, redshift: float) -> dict:
 
 def _dm_fields(sim: Simulation) -> dict:
     dm = sim.dm
-    return {"positions": dm.positions, "velocities": dm.velocities, "masses": dm.masses, "ids": dm.ids,
+    return {"positions": dm.positions, "velocities": dm.velocities, "masses": dm.masses, "particle_ids": dm.ids,
             "potential": dm.potential, "time_bin": dm.time_bin, "softening": dm.softening}
 
 

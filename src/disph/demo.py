@@ -33,10 +33,11 @@ def run_demo(output: Path, resolution: int = 32) -> dict:
         params.output.directory = str(output / f"sod_{scheme}")
         params.output.snapshots = 2
         sod = run_problem(params)
-        _header, gas, _dm = read_snapshot(sod / "snapshot_0001.hdf5")
-        x = gas["positions"][:, 0]
+        snap = read_snapshot(sod / "snapshot_0001.hdf5")
+        gas = snap.gas
+        x = gas.positions[:, 0]
         for ax, key, label in zip(axes[0], ("density", "velocities", "pressure"), ("density", "v_x", "pressure")):
-            y = gas[key][:, 0] if key == "velocities" else gas[key]
+            y = getattr(gas, key)[:, 0] if key == "velocities" else getattr(gas, key)
             ax.plot(x, y, ".", ms=1.5, color=colour, alpha=0.5, label=scheme.upper())
             ax.set_xlabel("x")
             ax.set_ylabel(label)
@@ -48,17 +49,18 @@ def run_demo(output: Path, resolution: int = 32) -> dict:
         params.output.snapshots = 2
         params.time.t_end = 1.0
         square = run_problem(params)
-        _header, gas, _dm = read_snapshot(square / "snapshot_0001.hdf5")
+        snap = read_snapshot(square / "snapshot_0001.hdf5")
+        gas = snap.gas
         ax = axes[1, 0 if scheme == "ssph" else 1]
-        sc = ax.scatter(gas["positions"][:, 0], gas["positions"][:, 1], c=gas["pressure"], s=2, vmin=2.0, vmax=3.0,
+        sc = ax.scatter(gas.positions[:, 0], gas.positions[:, 1], c=gas.pressure, s=2, vmin=2.0, vmax=3.0,
                         cmap="coolwarm")
         ax.set_title(f"{scheme.upper()} hydrostatic square, t = 1: pressure")
         ax.set_aspect("equal")
-        near = np.abs(np.maximum(np.abs(gas["positions"][:, 0] - 0.5), np.abs(gas["positions"][:, 1] - 0.5)) - 0.25) < 0.1
+        near = np.abs(np.maximum(np.abs(gas.positions[:, 0] - 0.5), np.abs(gas.positions[:, 1] - 0.5)) - 0.25) < 0.1
         summary[scheme] = {
             "sod": json.loads((sod / "run.json").read_text())["summary"],
             "square": json.loads((square / "run.json").read_text())["summary"],
-            "square_pressure_scatter_near_contact": float(np.std(gas["pressure"][near]) / 2.5),
+            "square_pressure_scatter_near_contact": float(np.std(gas.pressure[near]) / 2.5),
         }
     fig.colorbar(sc, ax=axes[1, 1], label="pressure")
     xs = np.linspace(0.5, 1.5, 800)

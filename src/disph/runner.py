@@ -35,7 +35,7 @@ def gas_snapshot_fields(sim: Simulation) -> dict:
         "positions": gas.positions[:, :dim],
         "velocities": gas.velocities[:, :dim],
         "masses": gas.masses,
-        "ids": gas.ids,
+        "particle_ids": gas.ids,
         "smoothing_length": gas.smoothing_length,
         "internal_energy": gas.internal_energy,
         "density": gas.density,
@@ -83,7 +83,7 @@ def run_problem(params: RunParameters, progress: bool = True) -> Path:
             gas=gas_snapshot_fields(s), dm={}, units=DIMENSIONLESS_UNITS, cosmology=None,
             parameters=flat_parameters, scheme_name=config.scheme, kernel_name=config.kernel, gamma=config.gamma,
             box_size=problem.box_size + (0.0,) * (3 - len(problem.box_size)) if problem.periodic else None,
-            dimension=problem.dim,
+            dimension=problem.dim, self_gravity=gravity is not None,
         )
 
     bar = None

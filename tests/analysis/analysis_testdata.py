@@ -8,7 +8,7 @@ import h5py
 import numpy as np
 
 from disph import constants
-from disph.analysis.snapshot import SnapshotData
+from disph.analysis.snapshot import Snapshot
 from disph.analysis.synthetic import make_snapshot, nfw_r200, random_directions, sample_nfw_radii
 from disph.units import ASTRO_UNITS
 
@@ -26,6 +26,7 @@ _FIELDS = {
     "Densities": ("density", 1, -3, 0, -3),
     "SmoothingLengths": ("smoothing_length", 0, 1, 0, 1),
     "Potentials": ("potential", 0, 2, -2, -1),
+    "Softenings": ("softening", 0, 1, 0, 1),
 }
 
 
@@ -36,7 +37,7 @@ def _to_internal(exponents, a):
     return 1.0 / factor
 
 
-def write_swift_snapshot(path, snap: SnapshotData, kernel_gamma: float | None = 2.207940, omit=(),
+def write_swift_snapshot(path, snap: Snapshot, kernel_gamma: float | None = 2.207940, omit=(),
                          omit_attribute=None, hubble_param: float = 0.5):
     """Write ``snap`` (physical astro units) as a SWIFT-layout file with comoving storage.
 
@@ -99,7 +100,7 @@ def write_swift_snapshot(path, snap: SnapshotData, kernel_gamma: float | None = 
 
 def nfw_snapshot(n_per_species: int, m200: float = 1.0e15, concentration: float = 5.0, redshift: float = 0.0,
                  r_max_factor: float = 2.5, gas_fraction: float = 0.1, seed: int = 1, velocity_fraction: float = 0.3,
-                 with_gas: bool = True) -> tuple[SnapshotData, float, float]:
+                 with_gas: bool = True) -> tuple[Snapshot, float, float]:
     """DM (+ gas) both following one NFW profile truncated at r_max_factor R200.
 
     Returns (snapshot, analytic R200, analytic M200).  Particle masses are set so that the

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from analysis_testdata import nfw_snapshot, write_swift_snapshot
 
-from disph.analysis import SnapshotData, analyze_runs, main_analyze
+from disph.analysis import Snapshot, analyze_runs, main_analyze
 from disph.analysis.snapshot import GasParticles, ParticleSpecies
 from disph.analysis.synthetic import sample_plummer
 from disph.analysis.thermo import eds_age
@@ -31,7 +31,7 @@ def _with_cold_clump(snap, offset, seed):
         positions=np.vstack([snap.dm.positions, pos_dm + offset]), velocities=np.vstack([snap.dm.velocities, vel_dm]),
         masses=np.full(snap.dm.count + n, m_dm),
         particle_ids=np.concatenate([snap.dm.particle_ids, 2 * 10**7 + np.arange(n)]))
-    return SnapshotData(gas=gas, dm=dm, redshift=snap.redshift, time=eds_age(snap.redshift))
+    return Snapshot(gas=gas, dm=dm, redshift=snap.redshift, time=eds_age(snap.redshift))
 
 
 @pytest.fixture(scope="module")

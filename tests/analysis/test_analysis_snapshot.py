@@ -6,9 +6,21 @@ import numpy as np
 import pytest
 from analysis_testdata import write_swift_snapshot
 
-from disph.analysis import AnalysisWarning, SnapshotData, find_cluster, find_snapshots, load_snapshot
+from disph.analysis import (
+    AnalysisWarning,
+    Snapshot,
+    find_cluster,
+    find_snapshots,
+    load_snapshot,
+)
 from disph.analysis.snapshot import GasParticles, ParticleSpecies
-from disph.analysis.thermo import GYR_PER_TIME_UNIT, background_density, eds_age, entropy, temperature
+from disph.analysis.thermo import (
+    GYR_PER_TIME_UNIT,
+    background_density,
+    eds_age,
+    entropy,
+    temperature,
+)
 
 
 def _random_snapshot(rng, n=300, redshift=1.0, with_potential=True):
@@ -16,12 +28,12 @@ def _random_snapshot(rng, n=300, redshift=1.0, with_potential=True):
         positions=rng.normal(scale=500.0, size=(n, 3)), velocities=rng.normal(scale=300.0, size=(n, 3)),
         masses=rng.uniform(1e8, 2e8, n), particle_ids=np.arange(n), internal_energy=rng.uniform(1e3, 1e6, n),
         density=rng.uniform(10.0, 1e5, n), smoothing_length=rng.uniform(10.0, 200.0, n),
-        potential=rng.uniform(-1e6, -1e5, n) if with_potential else None)
+        potential=rng.uniform(-1e6, -1e5, n) if with_potential else None, softening=np.full(n, 7.5))
     dm = ParticleSpecies(
         positions=rng.normal(scale=500.0, size=(n, 3)), velocities=rng.normal(scale=300.0, size=(n, 3)),
         masses=np.full(n, 1e9), particle_ids=np.arange(n, 2 * n),
-        potential=rng.uniform(-1e6, -1e5, n) if with_potential else None)
-    return SnapshotData(gas=gas, dm=dm, redshift=redshift, time=eds_age(redshift), label="x")
+        potential=rng.uniform(-1e6, -1e5, n) if with_potential else None, softening=np.full(n, 15.0))
+    return Snapshot(gas=gas, dm=dm, redshift=redshift, time=eds_age(redshift), label="x")
 
 
 def test_round_trip_converts_units_and_comoving_storage(tmp_path):
@@ -35,9 +47,10 @@ def test_round_trip_converts_units_and_comoving_storage(tmp_path):
     assert back.redshift == pytest.approx(1.0) and back.scale_factor == pytest.approx(0.5)
     assert back.time == pytest.approx(snap.time, rel=1e-12)
     assert back.label == tmp_path.name
-    for name in ("positions", "velocities", "masses", "internal_energy", "density", "smoothing_length", "potential"):
+    for name in ("positions", "velocities", "masses", "internal_energy", "density", "smoothing_length", "potential",
+                 "softening"):
         np.testing.assert_allclose(getattr(back.gas, name), getattr(snap.gas, name), rtol=1e-12, err_msg=name)
-    for name in ("positions", "velocities", "masses", "potential"):
+    for name in ("positions", "velocities", "masses", "potential", "softening"):
         np.testing.assert_allclose(getattr(back.dm, name), getattr(snap.dm, name), rtol=1e-12, err_msg=name)
     np.testing.assert_array_equal(back.gas.particle_ids, snap.gas.particle_ids)
     assert back.gas.mean_molecular_weight == 0.59
@@ -85,7 +98,7 @@ def test_validation_names_field_and_index():
     with pytest.raises(ValueError, match=r"dm.positions\[1\]"):
         ParticleSpecies(positions=[[0, 0, 0], [np.nan, 0, 0]], velocities=np.zeros((2, 3)), masses=np.ones(2))
     with pytest.raises(ValueError, match="no particles"):
-        SnapshotData(gas=None, dm=None)
+        Snapshot(gas=None, dm=None)
 
 
 @pytest.mark.filterwarnings("ignore:the mean density inside")
@@ -93,7 +106,7 @@ def test_snapshot_without_gas_gives_nan_gas_quantities_with_warning(tmp_path):
     rng = np.random.default_rng(7)
     snap = _random_snapshot(rng, n=2000, redshift=0.0, with_potential=False)
     path = tmp_path / "snapshot_0004.hdf5"
-    write_swift_snapshot(path, SnapshotData(gas=None, dm=snap.dm, redshift=0.0))
+    write_swift_snapshot(path, Snapshot(gas=None, dm=snap.dm, redshift=0.0))
     back = load_snapshot(path)
     assert back.gas is None and back.dm.count == 2000
     with pytest.warns(AnalysisWarning, match="no gas"):
@@ -113,8 +126,8 @@ def test_temperature_entropy_and_background_numbers():
 
 
 def test_reads_files_written_by_the_simulation_writer(tmp_path):
-    # Interoperability with disph.io (physical storage, a-scale exponent 0, h = H / gamma_K):
-    # every field comes back unchanged.
+    # Interoperability with disph.io (comoving storage x / a + Shift, h = H / gamma_K): every field
+    # comes back to round-off; positions to round-off of the box side.
     io_snapshot = pytest.importorskip("disph.io.snapshot")
     rng = np.random.default_rng(8)
     snap = _random_snapshot(rng, redshift=0.5)
@@ -122,15 +135,18 @@ def test_reads_files_written_by_the_simulation_writer(tmp_path):
     path = tmp_path / "snapshot_0005.hdf5"
     io_snapshot.write_snapshot(
         path, time=float(snap.time), redshift=0.5, scale_factor=1 / 1.5,
-        gas=dict(positions=g.positions, velocities=g.velocities, masses=g.masses, ids=g.particle_ids,
+        gas=dict(positions=g.positions, velocities=g.velocities, masses=g.masses, particle_ids=g.particle_ids,
                  internal_energy=g.internal_energy, smoothing_length=g.smoothing_length, density=g.density,
                  potential=g.potential, mean_molecular_weight=np.full(g.count, 0.6)),
-        dm=dict(positions=d.positions, velocities=d.velocities, masses=d.masses, ids=d.particle_ids,
+        dm=dict(positions=d.positions, velocities=d.velocities, masses=d.masses, particle_ids=d.particle_ids,
                 potential=d.potential),
         cosmology=dict(h=0.5, Omega_m=1.0, Omega_b=0.1, Omega_lambda=0.0))
     back = load_snapshot(path)
     assert back.redshift == pytest.approx(0.5) and back.time == pytest.approx(snap.time)
-    for name in ("positions", "velocities", "masses", "internal_energy", "density", "smoothing_length", "potential"):
+    box = float(np.max(back.box_size))
+    np.testing.assert_allclose(back.gas.positions, g.positions, rtol=0, atol=4 * np.finfo(float).eps * box)
+    for name in ("velocities", "masses", "internal_energy", "density", "smoothing_length", "potential"):
         np.testing.assert_allclose(getattr(back.gas, name), getattr(g, name), rtol=1e-12, err_msg=name)
     np.testing.assert_allclose(back.gas.mean_molecular_weight, 0.6)
-    np.testing.assert_allclose(back.dm.positions, d.positions, rtol=1e-12)
+    np.testing.assert_allclose(back.dm.positions, d.positions, rtol=0, atol=4 * np.finfo(float).eps * box)
+

@@ -9,10 +9,13 @@ import pytest
 
 import disph
 from disph.ics import santa_barbara as sb
-from disph.io import snapshot
+from disph.io import snapshot, snapshot_writer
 from disph.kernels import kernel_gamma
 from disph.units import ASTRO_UNITS, DIMENSIONLESS_UNITS
 
+# SWIFT's a-scale exponents for gamma = 5/3 (src/hydro_io.h, gravity_io.h); all others 0
+SWIFT_A_EXPONENTS = {"Coordinates": 1.0, "SmoothingLengths": 1.0, "Softenings": 1.0, "Densities": -3.0,
+                     "DensitiesScheme": -3.0, "InternalEnergies": -2.0, "Pressures": -5.0, "Potentials": -1.0}
 COSMOLOGY = {"h": 0.5, "Omega_m": 1.0, "Omega_b": 0.1, "Omega_lambda": 0.0}
 
 
@@ -22,7 +25,7 @@ def _particles(n_gas=50, n_dm=40, seed=0):
         "positions": rng.uniform(-500, 500, (n_gas, 3)),
         "velocities": rng.normal(0, 300, (n_gas, 3)),
         "masses": np.full(n_gas, 8.67e8),
-        "ids": np.arange(1, n_gas + 1),
+        "particle_ids": np.arange(1, n_gas + 1),
         "smoothing_length": rng.uniform(20, 40, n_gas),
         "internal_energy": rng.uniform(1e2, 1e4, n_gas),
         "density": rng.uniform(1e3, 1e5, n_gas),
@@ -40,7 +43,7 @@ def _particles(n_gas=50, n_dm=40, seed=0):
         "positions": rng.uniform(-600, 600, (n_dm, 3)),
         "velocities": rng.normal(0, 300, (n_dm, 3)),
         "masses": np.full(n_dm, 7.81e9),
-        "ids": np.arange(n_gas + 1, n_gas + n_dm + 1),
+        "particle_ids": np.arange(n_gas + 1, n_gas + n_dm + 1),
         "potential": rng.normal(-1e6, 1e5, n_dm),
         "time_bin": rng.integers(0, 20, n_dm).astype(np.int8),
         "softening": np.full(n_dm, 20.0),
@@ -63,31 +66,63 @@ def _write(path, gas, dm, **kwargs):
     return snapshot.write_snapshot(path, **options)
 
 
+def _position_tolerance(snap) -> float:
+    """Positions go through x / a + Shift and back: a few roundings of numbers of size BoxSize."""
+    return 4.0 * np.finfo(float).eps * float(np.max(snap.box_size))
+
+
 def test_round_trip_all_fields(tmp_path):
     gas, dm = _particles()
     path = tmp_path / "snap.hdf5"
     _write(path, gas, dm)
-    header, gas_read, dm_read = snapshot.read_snapshot(path)
-    assert set(gas_read) == set(gas) and set(dm_read) == set(dm)
-    for name, values in gas.items():
-        # H is stored as H / gamma_K and multiplied back: one rounding each way
-        rtol = 1e-15 if name != "smoothing_length" else 4e-16 * 2
-        np.testing.assert_allclose(gas_read[name], values, rtol=rtol, err_msg=name)
-    for name, values in dm.items():
-        np.testing.assert_array_equal(dm_read[name], values, err_msg=name)
-    assert gas_read["time_bin"].dtype == np.int8
-    assert (header["time"], header["redshift"], header["scale_factor"]) == (0.5, 1.0, 0.5)
-    assert header["num_part"] == (50, 40)
-    assert header["units"] is ASTRO_UNITS
-    assert header["cosmology"] == COSMOLOGY
-    assert header["parameters"]["SPH:scheme"] == "disph"
-    assert header["parameters"]["Cosmology:h"] == "0.5"
-    assert header["scheme_name"] == "DISPH" and header["kernel_name"] == "wendland_c4"
-    assert header["code"] == "disph" and header["code_version"] == disph.__version__
-    assert math.isclose(header["gamma"], 5.0 / 3.0, rel_tol=1e-15)
-    # vacuum boundary: BoxSize = side of the origin-centred cube holding every particle
+    snap = snapshot.read_snapshot(path)
+    assert set(snap.gas.arrays()) == set(gas) and set(snap.dm.arrays()) == set(dm)
+    for part, truth in ((snap.gas, gas), (snap.dm, dm)):
+        for name, values in truth.items():
+            if name == "positions":
+                np.testing.assert_allclose(part.positions, values, rtol=0, atol=_position_tolerance(snap))
+            elif name in ("particle_ids", "time_bin"):
+                np.testing.assert_array_equal(getattr(part, name), values, err_msg=name)
+            else:
+                # a = 0.5: the a^e scalings are exact; H is stored as H / gamma_K: one rounding each way
+                np.testing.assert_allclose(getattr(part, name), values, rtol=1e-15, atol=0, err_msg=name)
+    assert snap.gas.time_bin.dtype == np.int8
+    assert (snap.time, snap.redshift, snap.scale_factor) == (0.5, 1.0, 0.5)
+    assert (snap.gas.count, snap.dm.count) == (50, 40)
+    assert snap.units is ASTRO_UNITS
+    assert snap.cosmology.as_dict() == COSMOLOGY
+    assert snap.parameters["SPH:scheme"] == "disph"
+    assert snap.parameters["Cosmology:h"] == "0.5"
+    assert snap.scheme_name == "DISPH" and snap.kernel_name == "wendland_c4"
+    assert snap.kernel_gamma == kernel_gamma("wendland_c4", 3)
+    assert snap.code == "disph" and snap.code_version == disph.__version__
+    assert snap.self_gravity is True  # non-zero potentials given
+    assert math.isclose(snap.gamma, 5.0 / 3.0, rel_tol=1e-15)
+    # vacuum boundary: a cube 1 % larger than the origin-centred cube holding every particle,
+    # with the run's origin at its centre
     extent = max(np.abs(gas["positions"]).max(), np.abs(dm["positions"]).max())
-    np.testing.assert_allclose(header["box_size"], 2 * extent, rtol=1e-15)
+    np.testing.assert_allclose(snap.box_size, 2.02 * extent, rtol=1e-15)
+    np.testing.assert_allclose(snap.shift, snap.box_size / 2, rtol=1e-15)
+
+
+def test_stored_coordinates_are_comoving_inside_the_box(tmp_path):
+    # SWIFT's convention: Coordinates in [0, BoxSize), comoving (x / a + Shift); BoxSize and Shift comoving
+    gas, dm = _particles()
+    path = tmp_path / "snap.hdf5"
+    _write(path, gas, dm)
+    a = 0.5
+    with h5py.File(path, "r") as f:
+        box = f["Header"].attrs["BoxSize"]
+        shift = f["Header"].attrs["Shift"]
+        assert f["Header"].attrs["Periodic"][0] == 0
+        for group, truth in (("PartType0", gas), ("PartType1", dm)):
+            stored = f[f"{group}/Coordinates"][...]
+            assert np.all(stored >= 0.0) and np.all(stored < box)
+            np.testing.assert_allclose(stored, truth["positions"] / a + shift, rtol=1e-15)
+        np.testing.assert_allclose(f["PartType0/Densities"][...], gas["density"] * a**3, rtol=1e-15)
+        np.testing.assert_allclose(f["PartType0/InternalEnergies"][...], gas["internal_energy"] * a**2, rtol=1e-15)
+        np.testing.assert_allclose(f["PartType0/Pressures"][...], gas["pressure"] * a**5, rtol=1e-15)
+        np.testing.assert_allclose(f["PartType0/Velocities"][...], gas["velocities"], rtol=0)
 
 
 def test_file_layout_follows_swift_conventions(tmp_path):
@@ -123,24 +158,25 @@ def test_file_layout_follows_swift_conventions(tmp_path):
         assert f["Header"].attrs["Dimension"].shape == (1,)  # length-1 arrays, as swiftsimio indexes [0]
         assert list(f["Header"].attrs["NumPart_ThisFile"]) == [50, 40, 0, 0, 0, 0, 0]
         assert math.isclose(f["HydroScheme"].attrs["Kernel gamma"][0], gamma_k)
-        np.testing.assert_allclose(f["PartType0/SmoothingLengths"][...], gas["smoothing_length"] / gamma_k, rtol=1e-15)
+        np.testing.assert_allclose(f["PartType0/SmoothingLengths"][...], gas["smoothing_length"] / gamma_k / 0.5, rtol=1e-15)
         for group in ("PartType0", "PartType1"):
             for name, dataset in f[group].items():
                 attrs = dataset.attrs
-                assert attrs["a-scale exponent"][0] == 0.0, name  # physical values: no a-rescaling by readers
+                assert attrs["a-scale exponent"][0] == SWIFT_A_EXPONENTS.get(name, 0.0), name
                 assert attrs["h-scale exponent"][0] == 0.0, name
-                assert attrs["Value stored as physical"][0] == 1, name
+                assert attrs["Value stored as physical"][0] == 0, name
+                assert attrs["Property can be converted to comoving"][0] == 1, name
                 exponents = [attrs[f"U_{u} exponent"][0] for u in ("M", "L", "t", "T")]
                 expected_cgs = (
                     ASTRO_UNITS.mass_cgs ** exponents[0]
                     * ASTRO_UNITS.length_cgs ** exponents[1]
                     * ASTRO_UNITS.time_cgs ** exponents[2]
                 )
-                for key in (
-                    "Conversion factor to CGS (not including cosmological corrections)",
-                    "Conversion factor to physical CGS (including cosmological corrections)",
-                ):
-                    assert math.isclose(attrs[key][0], expected_cgs, rel_tol=1e-14), (name, key)
+                key = "Conversion factor to CGS (not including cosmological corrections)"
+                assert math.isclose(attrs[key][0], expected_cgs, rel_tol=1e-14), name
+                key = "Conversion factor to physical CGS (including cosmological corrections)"
+                physical = expected_cgs * 0.5 ** attrs["a-scale exponent"][0]
+                assert math.isclose(attrs[key][0], physical, rel_tol=1e-14), name
         # velocity unit is km/s, density unit Msun/kpc^3
         assert math.isclose(
             f["PartType0/Velocities"].attrs["Conversion factor to CGS (not including cosmological corrections)"][0],
@@ -155,14 +191,17 @@ def test_file_layout_follows_swift_conventions(tmp_path):
 
 def test_only_required_fields_and_empty_species(tmp_path):
     _gas, dm = _particles()
-    required = {k: dm[k] for k in ("positions", "velocities", "masses", "ids")}
+    required = {k: dm[k] for k in ("positions", "velocities", "masses", "particle_ids")}
     path = tmp_path / "dm_only.hdf5"
-    _write(path, {}, required, cosmology=None, units=DIMENSIONLESS_UNITS, box_size=10.0)
-    header, gas_read, dm_read = snapshot.read_snapshot(path)
-    assert gas_read == {} and set(dm_read) == set(required)
-    assert header["cosmology"] is None and header["num_part"] == (0, 40)
-    np.testing.assert_array_equal(header["box_size"], [10.0, 10.0, 10.0])
-    assert header["units"].length_cgs == 1.0
+    _write(path, {}, required, cosmology=None, units=DIMENSIONLESS_UNITS, box_size=1500.0)
+    snap = snapshot.read_snapshot(path)
+    assert snap.gas is None and set(snap.dm.arrays()) == set(required)
+    assert snap.cosmology is None and snap.dm.count == 40 and snap.self_gravity is False
+    np.testing.assert_array_equal(snap.box_size, [1500.0, 1500.0, 1500.0])
+    # a periodic box centred on the origin, [-750, 750)^3, is shifted by L / 2 into [0, L)
+    assert np.all(snap.shift == 750.0)
+    np.testing.assert_allclose(snap.dm.positions, required["positions"], rtol=0, atol=_position_tolerance(snap))
+    assert snap.units is DIMENSIONLESS_UNITS
 
 
 def test_one_dimensional_positions(tmp_path):
@@ -172,15 +211,16 @@ def test_one_dimensional_positions(tmp_path):
         "positions": x,
         "velocities": np.zeros(n),
         "masses": np.ones(n),
-        "ids": np.arange(n),
+        "particle_ids": np.arange(n),
         "smoothing_length": np.full(n, 0.2),
+        "internal_energy": np.ones(n),
     }
     path = tmp_path / "sod.hdf5"
     _write(path, gas, {}, cosmology=None, units=DIMENSIONLESS_UNITS, dimension=1, kernel_name="wendland_c4")
-    header, gas_read, _ = snapshot.read_snapshot(path)
-    assert header["dimension"] == 1 and gas_read["positions"].shape == (n, 1)
-    np.testing.assert_array_equal(gas_read["positions"][:, 0], x)
-    np.testing.assert_allclose(gas_read["smoothing_length"], 0.2, rtol=1e-15)
+    snap = snapshot.read_snapshot(path)
+    assert snap.dimension == 1 and snap.gas.positions.shape == (n, 1)
+    np.testing.assert_allclose(snap.gas.positions[:, 0], x, rtol=0, atol=_position_tolerance(snap))
+    np.testing.assert_allclose(snap.gas.smoothing_length, 0.2, rtol=1e-15)
     with h5py.File(path, "r") as f:
         assert f["PartType0/Coordinates"].shape == (n, 3)
         assert math.isclose(f["HydroScheme"].attrs["Kernel gamma"][0], kernel_gamma("wendland_c4", 1))
@@ -193,8 +233,8 @@ def test_bad_input_is_rejected(tmp_path):
         _write(path, dict(gas, rho=gas["density"]), dm)
     with pytest.raises(ValueError, match="unknown field.*internal_energy"):
         _write(path, gas, dict(dm, internal_energy=np.ones(40)))
-    with pytest.raises(ValueError, match=r"required field\(s\) \['ids'\]"):
-        _write(path, {k: v for k, v in gas.items() if k != "ids"}, dm)
+    with pytest.raises(ValueError, match=r"required field\(s\) \['particle_ids'\]"):
+        _write(path, {k: v for k, v in gas.items() if k != "particle_ids"}, dm)
     with pytest.raises(ValueError, match=r"gas.density must have shape \(50,\)"):
         _write(path, dict(gas, density=np.ones(49)), dm)
     bad_u = gas["internal_energy"].copy()
@@ -213,7 +253,7 @@ def test_write_is_atomic(tmp_path, monkeypatch):
     def failing(*args, **kwargs):
         raise RuntimeError("disk full")
 
-    monkeypatch.setattr(snapshot, "_unit_attributes", failing)  # fails half-way through the datasets
+    monkeypatch.setattr(snapshot_writer, "dataset_attributes", failing)  # fails half-way through the datasets
     with pytest.raises(RuntimeError, match="disk full"):
         _write(path, gas, dm, time=0.7)
     assert path.read_bytes() == before
@@ -226,7 +266,7 @@ def test_read_reports_missing_dataset(tmp_path):
     _write(path, gas, dm)
     with h5py.File(path, "a") as f:
         del f["PartType1/Velocities"]
-    with pytest.raises(ValueError, match=r"snap\.hdf5: dataset /PartType1/Velocities is missing"):
+    with pytest.raises(ValueError, match=r"snap\.hdf5: required dataset /PartType1/Velocities is missing"):
         snapshot.read_snapshot(path)
     with h5py.File(path, "a") as f:
         del f["Units"]
@@ -253,7 +293,12 @@ def test_initial_conditions_round_trip(tmp_path):
         "dm_ids",
         "dm_softening",
     ):
-        np.testing.assert_array_equal(getattr(back, name), getattr(ics, name), err_msg=name)
+        if name.endswith("_positions"):
+            # through x / a + Shift and back: round-off of the box side (a = 1/64 itself scales exactly)
+            box = float(np.max(snapshot.read_snapshot(path).box_size))
+            np.testing.assert_allclose(getattr(back, name), getattr(ics, name), rtol=0, atol=4 * np.finfo(float).eps * box)
+        else:
+            np.testing.assert_array_equal(getattr(back, name), getattr(ics, name), err_msg=name)
     assert (back.redshift, back.time, back.scale_factor, back.seed, back.grid_size) == (
         ics.redshift,
         ics.time,
@@ -263,3 +308,29 @@ def test_initial_conditions_round_trip(tmp_path):
     )
     assert math.isclose(back.Omega_b, 0.1, rel_tol=1e-12)
     assert back.parameters["generator"] == "disph.ics.santa_barbara"
+
+
+def test_policy_and_temperature_metadata_tell_the_truth(tmp_path):
+    # hydro-only runs say "self gravity" = 0; (gamma - 1) mu u of a dimensionless run is not labelled Kelvin
+    n = 10
+    gas = {"positions": np.random.default_rng(1).uniform(0, 1, (n, 3)), "velocities": np.zeros((n, 3)),
+           "masses": np.ones(n), "particle_ids": np.arange(n), "internal_energy": np.ones(n),
+           "temperature": np.full(n, 2.0 / 3.0 * 0.59), "potential": np.zeros(n)}
+    hydro_only = tmp_path / "hydro.hdf5"
+    _write(hydro_only, gas, {}, cosmology=None, units=DIMENSIONLESS_UNITS, box_size=1.0, self_gravity=False)
+    inferred = tmp_path / "inferred.hdf5"
+    _write(inferred, gas, {}, cosmology=None, units=DIMENSIONLESS_UNITS, box_size=1.0)  # potential all zero
+    gravity = tmp_path / "gravity.hdf5"
+    _write(gravity, gas, {}, self_gravity=True)
+    for path, flag in ((hydro_only, 0), (inferred, 0), (gravity, 1)):
+        with h5py.File(path, "r") as f:
+            assert f["Policy"].attrs["self gravity"][0] == flag, path.name
+        assert snapshot.read_snapshot(path).self_gravity is bool(flag)
+    with h5py.File(hydro_only, "r") as f:
+        attrs = f["PartType0/Temperatures"].attrs
+        assert attrs["U_T exponent"][0] == 0.0 and (attrs["U_L exponent"][0], attrs["U_t exponent"][0]) == (2.0, -2.0)
+        assert b"not Kelvin" in attrs["Description"]
+    with h5py.File(gravity, "r") as f:
+        attrs = f["PartType0/Temperatures"].attrs
+        assert attrs["U_T exponent"][0] == 1.0 and attrs["U_L exponent"][0] == 0.0
+    np.testing.assert_allclose(snapshot.read_snapshot(hydro_only).gas.temperature, gas["temperature"], rtol=1e-15)

@@ -33,26 +33,27 @@ BINS = np.logspace(-2.3, 0.0, 41)
 
 def radial_profile(path: Path):
     """Binned (r, rho, P, v_r) medians of one snapshot about the centre of mass."""
-    header, gas, _ = read_snapshot(path)
-    x = gas["positions"] - np.average(gas["positions"], axis=0, weights=gas["masses"])
+    snap = read_snapshot(path)
+    gas = snap.gas
+    x = gas.positions - np.average(gas.positions, axis=0, weights=gas.masses)
     r = np.linalg.norm(x, axis=1)
-    v_r = np.einsum("ij,ij->i", gas["velocities"], x) / np.maximum(r, 1e-12)
+    v_r = np.einsum("ij,ij->i", gas.velocities, x) / np.maximum(r, 1e-12)
     which = np.digitize(r, BINS) - 1
     rows = []
     for b in range(len(BINS) - 1):
         sel = which == b
         if sel.sum() < 10:
             continue
-        rows.append((np.sqrt(BINS[b] * BINS[b + 1]), np.median(gas["density"][sel]),
-                     np.median(gas["pressure"][sel]), np.median(v_r[sel])))
-    return header["time"], np.array(rows)
+        rows.append((np.sqrt(BINS[b] * BINS[b + 1]), np.median(gas.density[sel]),
+                     np.median(gas.pressure[sel]), np.median(v_r[sel])))
+    return snap.time, np.array(rows)
 
 
 def snapshot_energy(gas: dict) -> float:
     """Kinetic + thermal + potential energy of a snapshot (the potential counts each pair once)."""
-    m = gas["masses"]
-    return float(np.sum(m * (0.5 * np.einsum("ij,ij->i", gas["velocities"], gas["velocities"])
-                             + gas["internal_energy"] + 0.5 * gas["potential"])))
+    m = gas.masses
+    return float(np.sum(m * (0.5 * np.einsum("ij,ij->i", gas.velocities, gas.velocities)
+                             + gas.internal_energy + 0.5 * gas.potential)))
 
 
 def main() -> None:
@@ -91,8 +92,9 @@ def main() -> None:
         snapshots = sorted((args.runs / name).glob("snapshot_*.hdf5"))
         times, totals = [], []
         for p in snapshots:
-            header, gas, _ = read_snapshot(p)
-            times.append(header["time"])
+            snap = read_snapshot(p)
+            gas = snap.gas
+            times.append(snap.time)
             totals.append(snapshot_energy(gas))
         totals = np.array(totals)
         ax_error.plot(times, (totals - totals[0]) / abs(totals[0]), style + "o", ms=3, color=colour, label=label)

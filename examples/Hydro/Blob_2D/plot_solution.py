@@ -30,18 +30,19 @@ def history(folder: Path):
     snapshots = sorted(folder.glob("snapshot_*.hdf5"))
     if not snapshots:
         raise SystemExit(f"no snapshots in {folder}; run run.sh first")
-    header, _, _ = read_snapshot(snapshots[0])
+    snap = read_snapshot(snapshots[0])
     # the problem's own parameters (cloud density, T_amb, t_KH) from the same generator
-    problem = blob(int(header["parameters"]["resolution"]), dim=header["dimension"])
+    problem = blob(int(snap.parameters["resolution"]), dim=snap.dimension)
     extra = problem.extra
     times, cold, frames = [], [], {}
     for path in snapshots:
-        header, gas, _ = read_snapshot(path)
-        t = temperature(gas["internal_energy"], gas["mean_molecular_weight"], header["gamma"])
-        cold.append(cold_cloud_mass(gas["masses"], gas["density_scheme"], t, extra["cloud_density"],
+        snap = read_snapshot(path)
+        gas = snap.gas
+        t = temperature(gas.internal_energy, gas.mean_molecular_weight, snap.gamma)
+        cold.append(cold_cloud_mass(gas.masses, gas.density_scheme, t, extra["cloud_density"],
                                     extra["ambient_temperature"]))
-        times.append(header["time"] / extra["t_kh"])
-        frames[round(times[-1], 3)] = (gas["positions"], gas["density_scheme"], gas["ids"])
+        times.append(snap.time / extra["t_kh"])
+        frames[round(times[-1], 3)] = (gas.positions, gas.density_scheme, gas.particle_ids)
     cold = np.array(cold)
     return np.array(times), cold / cold[0], cold[0] / extra["cloud_mass"], frames, problem
 

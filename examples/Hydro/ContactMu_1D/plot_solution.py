@@ -30,16 +30,17 @@ def last_snapshot(folder: Path) -> Path:
 
 
 def profiles(path: Path) -> dict:
-    header, gas, _ = read_snapshot(path)
-    gamma = header["gamma"]
-    x = gas["positions"][:, 0]
+    snap = read_snapshot(path)
+    gas = snap.gas
+    gamma = snap.gamma
+    x = gas.positions[:, 0]
     order = np.argsort(x)
-    u = gas["internal_energy"][order]
-    mu = gas["mean_molecular_weight"][order]
+    u = gas.internal_energy[order]
+    mu = gas.mean_molecular_weight[order]
     return {
-        "time": header["time"],
+        "time": snap.time,
         "x": x[order],
-        "pressure": gas["pressure"][order],
+        "pressure": gas.pressure[order],
         "temperature": (gamma - 1.0) * mu * u,  # mu kept: T = (gamma - 1) mu u (k_B/m_p = 1)
         "mu_if_t_kept": 1.0 / ((gamma - 1.0) * u),  # T kept at 1: mu = 1 / ((gamma - 1) u)
         "mu": mu,

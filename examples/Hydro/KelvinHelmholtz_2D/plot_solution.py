@@ -35,9 +35,10 @@ def amplitude_history(folder: Path):
         raise SystemExit(f"no snapshots in {folder}; run run.sh first")
     times, amplitudes = [], []
     for path in snapshots:
-        header, gas, _ = read_snapshot(path)
-        times.append(header["time"])
-        amplitudes.append(kh_mode_amplitude(gas["positions"], gas["velocities"], gas["masses"], gas["density_scheme"]))
+        snap = read_snapshot(path)
+        gas = snap.gas
+        times.append(snap.time)
+        amplitudes.append(kh_mode_amplitude(gas.positions, gas.velocities, gas.masses, gas.density_scheme))
     return np.array(times), np.array(amplitudes), read_snapshot(snapshots[-1])
 
 
@@ -63,7 +64,8 @@ def main() -> None:
     summary = {"reference_growth_rate": reference_rate,
                "linear_ivp_growth_rate_fit": growth_rate_fit(t_linear, m_linear)}
     for column, (name, label, colour) in enumerate(RUNS):
-        times, amplitudes, (header, gas, _) = histories[name]
+        times, amplitudes, snap = histories[name]
+        gas = snap.gas
         rate = growth_rate_fit(times, amplitudes)
         ax_m.semilogy(times, amplitudes, "o-", ms=3, color=colour, label=f"{label}: fitted rate {rate:.2f}")
         run = json.loads((args.runs / name / "run.json").read_text())["summary"]
@@ -74,13 +76,13 @@ def main() -> None:
                          "particles": run["particles"], "steps": run["steps"], "wall_seconds": run["wall_seconds"],
                          "relative_energy_error": run["relative_energy_error"]}
         ax = fig.add_subplot(1, 3, 2 + column)
-        x = gas["positions"]
-        sc = ax.scatter(x[:, 0], x[:, 1], c=gas["density_scheme"], s=0.6, vmin=0.9, vmax=2.1, cmap="viridis",
+        x = gas.positions
+        sc = ax.scatter(x[:, 0], x[:, 1], c=gas.density_scheme, s=0.6, vmin=0.9, vmax=2.1, cmap="viridis",
                         rasterized=True)
         ax.set_aspect("equal")
         ax.set_xlim(0, 1)
         ax.set_ylim(0, 1)
-        ax.set_title(f"{label}: density, t = {header['time']:.2f}")
+        ax.set_title(f"{label}: density, t = {snap.time:.2f}")
     ax_m.axhspan(0.015, 0.06, color="0.9", zorder=0, label="fit window")
     ax_m.set_xlabel("t")
     ax_m.set_ylabel("mode amplitude M")

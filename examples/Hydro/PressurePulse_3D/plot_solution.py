@@ -59,25 +59,26 @@ def main() -> None:
     for name, label, colour in RUNS:
         errors = []
         for ax, path in zip(axes[0], snapshots[name]):
-            header, gas, _ = read_snapshot(path)
-            x = gas["positions"]
+            snap = read_snapshot(path)
+            gas = snap.gas
+            x = gas.positions
             r = np.linalg.norm(x - 0.5, axis=1)
-            exact = acoustic_pressure(x, header["time"], header["gamma"])
+            exact = acoustic_pressure(x, snap.time, snap.gamma)
             inside = r < 0.45
-            errors.append(float(np.mean(np.abs(gas["pressure"][inside] - exact[inside]))))
-            ax.plot(r, gas["pressure"], ".", ms=1.0, alpha=0.15, color=colour)
+            errors.append(float(np.mean(np.abs(gas.pressure[inside] - exact[inside]))))
+            ax.plot(r, gas.pressure, ".", ms=1.0, alpha=0.15, color=colour)
             # shell means: the 1 % wave under the lattice's kernel-sum noise
             edges = np.linspace(0.0, 0.5, 21)
             shell = np.digitize(r, edges) - 1
             filled = [k for k in range(edges.size - 1) if np.any(shell == k)]
-            means = [gas["pressure"][shell == k].mean() for k in filled]
+            means = [gas.pressure[shell == k].mean() for k in filled]
             ax.plot(0.5 * (edges[filled] + edges[np.array(filled) + 1]), means, "o-", ms=3, color=colour,
                     label=f"{label} (shell means)")
             rs = np.linspace(0.0, 0.5, 300)
             line = np.column_stack([0.5 + rs, np.full_like(rs, 0.5), np.full_like(rs, 0.5)])
-            ax.plot(rs, acoustic_pressure(line, header["time"], header["gamma"]), "k-", lw=1,
+            ax.plot(rs, acoustic_pressure(line, snap.time, snap.gamma), "k-", lw=1,
                     label="linear acoustics (along x)" if name == "disph" else None)
-            ax.set_title(f"t = {header['time']:.2f}")
+            ax.set_title(f"t = {snap.time:.2f}")
             ax.set_xlabel("r")
             ax.set_xlim(0, 0.5)
             ax.set_ylim(0.655, 0.68)

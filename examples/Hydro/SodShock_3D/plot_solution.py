@@ -36,16 +36,17 @@ def main() -> None:
     summary = {}
     for name, label, colour in RUNS:
         path = max((args.runs / name).glob("snapshot_*.hdf5"))
-        header, gas, _ = read_snapshot(path)
-        x = gas["positions"][:, 0]
+        snap = read_snapshot(path)
+        gas = snap.gas
+        x = gas.positions[:, 0]
         window = np.abs(x - 1.0) < 0.5
-        rho, v, p, _u = sample_riemann(x[window], header["time"], 1.0, LEFT, RIGHT, header["gamma"])
-        values = {"density": gas["density_scheme"][window], "v_x": gas["velocities"][window, 0],
-                  "pressure": gas["pressure"][window]}
+        rho, v, p, _u = sample_riemann(x[window], snap.time, 1.0, LEFT, RIGHT, snap.gamma)
+        values = {"density": gas.density_scheme[window], "v_x": gas.velocities[window, 0],
+                  "pressure": gas.pressure[window]}
         run = json.loads((args.runs / name / "run.json").read_text())["summary"]
         summary[name] = {f"l1_{key}": float(np.mean(np.abs(values[key] - exact)))
                          for key, exact in zip(values, (rho, v, p))}
-        summary[name].update(time=header["time"], particles=run["particles"], steps=run["steps"],
+        summary[name].update(time=snap.time, particles=run["particles"], steps=run["steps"],
                              wall_seconds=run["wall_seconds"], relative_energy_error=run["relative_energy_error"])
         for ax, key in zip(axes, values):
             ax.plot(x[window], values[key], ".", ms=1.5, alpha=0.4, color=colour, label=label)

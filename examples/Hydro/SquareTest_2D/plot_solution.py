@@ -24,10 +24,10 @@ PRESSURE = 2.5
 
 
 def near_contact_scatter(gas) -> float:
-    x = gas["positions"]
+    x = gas.positions
     chebyshev = np.maximum(np.abs(x[:, 0] - 0.5), np.abs(x[:, 1] - 0.5))
     near = np.abs(chebyshev - 0.25) < 0.1
-    return float(np.std(gas["pressure"][near]) / PRESSURE)
+    return float(np.std(gas.pressure[near]) / PRESSURE)
 
 
 def main() -> None:
@@ -44,17 +44,18 @@ def main() -> None:
         snapshots = sorted((args.runs / name).glob("snapshot_*.hdf5"))
         times, scatter = [], []
         for path in snapshots:
-            header, gas, _ = read_snapshot(path)
-            times.append(header["time"])
+            snap = read_snapshot(path)
+            gas = snap.gas
+            times.append(snap.time)
             scatter.append(near_contact_scatter(gas))
         axes[2].plot(times, scatter, "o-", color=colour, label=label)
-        x = gas["positions"]
-        dense = gas["density_scheme"] > 2.0
+        x = gas.positions
+        dense = gas.density_scheme > 2.0
         ax = axes[column]
-        sc = ax.scatter(x[:, 0], x[:, 1], c=gas["pressure"], s=3, vmin=2.0, vmax=3.0, cmap="coolwarm")
+        sc = ax.scatter(x[:, 0], x[:, 1], c=gas.pressure, s=3, vmin=2.0, vmax=3.0, cmap="coolwarm")
         ax.plot([0.25, 0.75, 0.75, 0.25, 0.25], [0.25, 0.25, 0.75, 0.75, 0.25], "k-", lw=0.8)
         ax.set_aspect("equal")
-        ax.set_title(f"{label}: pressure, t = {header['time']:.1f}")
+        ax.set_title(f"{label}: pressure, t = {snap.time:.1f}")
         run = json.loads((args.runs / name / "run.json").read_text())["summary"]
         summary[name] = {"times": times, "pressure_scatter_near_contact": scatter, "dense_particles": int(dense.sum()),
                          "particles": run["particles"], "steps": run["steps"], "wall_seconds": run["wall_seconds"],

@@ -1,6 +1,6 @@
 """Santa Barbara cluster analysis: centre, R200, profiles, entropy core, maps, clumps, report.
 
-Works on plain arrays (:class:`SnapshotData`) read from SWIFT-layout snapshots with
+Works on plain arrays (:class:`Snapshot`) read from SWIFT-layout snapshots with
 :func:`load_snapshot`; imports nothing from the simulation engine.  Units: physical
 kpc, Msun, km/s; entropy s = ln(T[K] / rho[Msun Mpc^-3]^(2/3)) (seed Eq. 7).
 """
@@ -21,7 +21,7 @@ from .maps import MapSet, make_maps
 from .profiles import EntropyCore, EntropyDistribution, Profiles, entropy_core, entropy_distribution, radial_profiles
 from .reference import REFERENCE_VALUES
 from .report import analyze_runs
-from .snapshot import GasParticles, ParticleSpecies, SnapshotData, find_snapshots, load_snapshot
+from .snapshot import GasParticles, ParticleSpecies, Snapshot, find_snapshots, load_snapshot
 from .thermo import background_density, entropy, temperature
 
 __all__ = [
@@ -36,7 +36,7 @@ __all__ = [
     "MapSet",
     "ParticleSpecies",
     "Profiles",
-    "SnapshotData",
+    "Snapshot",
     "add_analyze_arguments",
     "analyze_runs",
     "background_density",

@@ -483,7 +483,7 @@ def clump_state(snap, cluster_centre, gas_ids, dm_ids=()):
 
 
 def track_clump(snapshots, cluster_centres, gas_ids, dm_ids=()) -> ClumpTrack:
-    """Follow particles (by ID) through ``snapshots`` (SnapshotData), distances from ``cluster_centres``."""
+    """Follow particles (by ID) through ``snapshots`` (Snapshot), distances from ``cluster_centres``."""
     rows = [clump_state(s, c, gas_ids, dm_ids) for s, c in zip(snapshots, cluster_centres, strict=True)]
     return track_from_rows(rows)
 

@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from ..units import ASTRO_UNITS
-from .snapshot import GasParticles, ParticleSpecies, SnapshotData
+from .snapshot import GasParticles, ParticleSpecies, Snapshot
 from .thermo import background_density
 
 G = ASTRO_UNITS.gravitational_constant
@@ -93,9 +93,9 @@ def plummer_potential(r, mass: float, scale: float):
     return -G * mass / np.sqrt(np.asarray(r) ** 2 + scale * scale)
 
 
-def make_snapshot(gas: dict | None, dm: dict | None, **kwargs) -> SnapshotData:
-    """SnapshotData from dicts of arrays (keys as in GasParticles / ParticleSpecies)."""
-    return SnapshotData(
+def make_snapshot(gas: dict | None, dm: dict | None, **kwargs) -> Snapshot:
+    """Snapshot from dicts of arrays (keys as in GasParticles / ParticleSpecies)."""
+    return Snapshot(
         gas=None if gas is None else GasParticles(**gas),
         dm=None if dm is None else ParticleSpecies(**dm),
         **kwargs,
@@ -104,7 +104,7 @@ def make_snapshot(gas: dict | None, dm: dict | None, **kwargs) -> SnapshotData:
 
 def synthetic_cluster(n_per_species: int = 64**3, seed: int = 2016, m200: float = 1.2e15,
                       concentration: float = 5.0, n_clumps: int = 12, background_radius: float = 32000.0,
-                      with_density: bool = True, background: bool = True) -> tuple[SnapshotData, dict]:
+                      with_density: bool = True, background: bool = True) -> tuple[Snapshot, dict]:
     """A z = 0 cluster snapshot sized like the 2 x 64^3 Santa Barbara run, with its true parameters.
 
     Particle masses follow the Santa Barbara box at 64^3 (6.94e10 Msun per pair, 10 % gas).
