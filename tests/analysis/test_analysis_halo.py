@@ -31,8 +31,8 @@ def _clustered(n, rng):
 
 
 def test_tree_potential_matches_direct_sum():
-    # physics.md §6.2 expects ~1e-3 (median) for monopole BH; the grouped k-d walk at theta = 0.5
-    # must stay below 5e-4 median and 3e-3 worst case on a clustered set with two softenings.
+    # physics.md §6.2 expects ~1e-3 (median) for monopole BH; the simulation's quadrupole tree at
+    # theta = 0.5 must stay below 5e-4 median and 3e-3 worst case on a clustered set with two softenings.
     rng = np.random.default_rng(11)
     n = 6000
     pos = _clustered(n, rng)
@@ -45,8 +45,8 @@ def test_tree_potential_matches_direct_sum():
 
 
 def test_potential_of_a_separate_source_set_matches_direct_sums():
-    # the per-target monopole walk used to update potentials during unbinding; at theta = 0.7 a monopole
-    # tree has errors ~1e-3 typical, <1e-2 worst (physics.md §6.2 table)
+    # the potential of removed members, used to update potentials during unbinding (targets massless in
+    # the tree); at theta = 0.7 a monopole tree has errors ~1e-3 typical, <1e-2 worst (physics.md §6.2 table)
     rng = np.random.default_rng(14)
     sources = _clustered(5000, rng)
     targets = rng.normal(scale=500.0, size=(3000, 3))
@@ -66,14 +66,14 @@ def test_direct_potential_of_two_particles_is_symmetrised_plummer():
 
 
 def test_lowest_energy_particle_agrees_with_brute_force():
-    # The sampled-leaf search must return the exact argmin of 1/2 v^2 + phi (direct sums over all pairs).
+    # The tree search with exact refinement must return the exact argmin of 1/2 v^2 + phi (direct sums over all pairs).
     rng = np.random.default_rng(12)
     n = 12000
     pos = _clustered(n, rng)
     vel = rng.normal(scale=150.0, size=(n, 3))
     mass = np.full(n, 1e9)
     eps2 = np.full(n, 15.0**2)
-    index, energy, _ = lowest_energy_particle(pos, vel, mass, eps2, sample_leaves=32)
+    index, energy, _ = lowest_energy_particle(pos, vel, mass, eps2)
     brute = 0.5 * (vel**2).sum(axis=1) + direct_potential(pos, mass, eps2)
     assert index == int(np.argmin(brute))
     assert energy == pytest.approx(brute.min(), rel=1e-10)

@@ -26,11 +26,13 @@ def _with_cold_clump(snap, offset, seed):
         velocities=np.vstack([snap.gas.velocities, vel_gas]),
         masses=np.full(snap.gas.count + n, m_gas),
         particle_ids=np.concatenate([snap.gas.particle_ids, 10**7 + np.arange(n)]),
-        internal_energy=np.concatenate([snap.gas.internal_energy, np.full(n, 1.0e4)]))
+        internal_energy=np.concatenate([snap.gas.internal_energy, np.full(n, 1.0e4)]),
+        softening=np.full(snap.gas.count + n, 10.0))
     dm = ParticleSpecies(
         positions=np.vstack([snap.dm.positions, pos_dm + offset]), velocities=np.vstack([snap.dm.velocities, vel_dm]),
         masses=np.full(snap.dm.count + n, m_dm),
-        particle_ids=np.concatenate([snap.dm.particle_ids, 2 * 10**7 + np.arange(n)]))
+        particle_ids=np.concatenate([snap.dm.particle_ids, 2 * 10**7 + np.arange(n)]),
+        softening=np.full(snap.dm.count + n, 20.0))
     return Snapshot(gas=gas, dm=dm, redshift=snap.redshift, time=eds_age(snap.redshift))
 
 

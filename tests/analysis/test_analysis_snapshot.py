@@ -13,6 +13,8 @@ from disph.analysis import (
     find_snapshots,
     load_snapshot,
 )
+from disph.analysis.halo import minimum_energy_centre
+from disph.analysis.potential import particle_softening_squared
 from disph.analysis.snapshot import GasParticles, ParticleSpecies
 from disph.analysis.thermo import (
     GYR_PER_TIME_UNIT,
@@ -150,3 +152,19 @@ def test_reads_files_written_by_the_simulation_writer(tmp_path):
     np.testing.assert_allclose(back.gas.mean_molecular_weight, 0.6)
     np.testing.assert_allclose(back.dm.positions, d.positions, rtol=0, atol=4 * np.finfo(float).eps * box)
 
+
+def test_analysis_softenings_come_from_the_file(tmp_path):
+    # the potentials of the centre finder and the unbinding use the file's Softenings (7.5 and 15 kpc here),
+    # an explicit value only where given; a file without them is an error naming the species
+    snap = _random_snapshot(np.random.default_rng(9), with_potential=False)
+    path = tmp_path / "snapshot_0006.hdf5"
+    write_swift_snapshot(path, snap)
+    back = load_snapshot(path)
+    eps2 = particle_softening_squared(back)
+    np.testing.assert_allclose(eps2[: back.gas.count], 7.5**2, rtol=1e-12)
+    np.testing.assert_allclose(eps2[back.gas.count:], 15.0**2, rtol=1e-12)
+    np.testing.assert_allclose(particle_softening_squared(back, softening_dm=40.0)[back.gas.count:], 1600.0)
+    path = tmp_path / "snapshot_0007.hdf5"
+    write_swift_snapshot(path, snap, omit=("PartType1/Softenings",))
+    with pytest.raises(ValueError, match="dm particles carry no Softenings"):
+        minimum_energy_centre(load_snapshot(path))

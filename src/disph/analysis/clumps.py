@@ -38,7 +38,7 @@ import numba as nb
 import numpy as np
 
 from .halo import warn
-from .potential import DEFAULT_SOFTENING_DM, DEFAULT_SOFTENING_GAS, potential_from_sources, softening_squared, unbind
+from .potential import potential_from_sources, species_softening_squared, unbind
 from .sph import DEFAULT_NEIGHBOURS, gather_density, query_workers, species_tree
 from .thermo import gas_entropy
 
@@ -198,11 +198,12 @@ def _merge_neighbours(dist: np.ndarray, idx: np.ndarray, n_link: int) -> np.ndar
 
 def find_clumps(snap, centre, radius: float, *, n_neighbours: int = DEFAULT_NEIGHBOURS,
                 n_link: int = DEFAULT_LINK_NEIGHBOURS, min_particles: int = DEFAULT_MIN_PARTICLES,
-                max_unbind_fraction: float = 0.1, softening_dm: float = DEFAULT_SOFTENING_DM,
-                softening_gas: float = DEFAULT_SOFTENING_GAS, theta: float = UNBINDING_THETA,
+                max_unbind_fraction: float = 0.1, softening_dm: float | None = None,
+                softening_gas: float | None = None, theta: float = UNBINDING_THETA,
                 cluster_centre=None, host_fraction: float = 0.1) -> ClumpCatalogue:
     """Find self-bound clumps among the particles within ``radius`` (kpc, normally R200) of ``centre``.
 
+    Potentials use the snapshot's softenings, or ``softening_dm`` / ``softening_gas`` (kpc) where given.
     ``cluster_centre`` (default ``centre``) is the point distances are measured from.  The most
     massive clump is flagged as the host (the cluster itself) when its density peak lies within
     ``host_fraction * radius`` of ``cluster_centre``.  Returns an empty catalogue with a warning
@@ -234,6 +235,8 @@ def find_clumps(snap, centre, radius: float, *, n_neighbours: int = DEFAULT_NEIG
     masses = np.concatenate([b[0].masses[b[2]] for b in blocks])
     is_gas = np.concatenate([np.full(b[2].size, b[1]) for b in blocks])
     ids = np.concatenate([b[0].particle_ids[b[2]] for b in blocks])
+    overrides = {True: softening_gas, False: softening_dm}
+    eps2 = np.concatenate([species_softening_squared(snap, b[0], overrides[b[1]])[b[2]] for b in blocks])
 
     # ---- step 1: per-species densities, summed into the local matter density ----
     # The same queries give each particle's n_link nearest of each species; the n_link nearest
@@ -284,7 +287,6 @@ def find_clumps(snap, centre, radius: float, *, n_neighbours: int = DEFAULT_NEIG
     n_candidates = int(pairs.shape[0])
 
     # ---- step 3: unbinding ----
-    eps2 = softening_squared(is_gas, softening_gas, softening_dm)
     bound_sets = []
     for length, head in pairs:
         start = chain_pos[head]

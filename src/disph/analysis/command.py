@@ -11,7 +11,6 @@ import argparse
 import sys
 
 from .maps import DEFAULT_PIXEL_SIZE
-from .potential import DEFAULT_SOFTENING_DM, DEFAULT_SOFTENING_GAS
 from .report import CLUMP_CHOICES, analyze_runs, print_table
 
 
@@ -26,10 +25,10 @@ def add_analyze_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentP
     parser.add_argument("--no-maps", action="store_true", help="skip the maps of the last snapshot")
     parser.add_argument("--no-figures", action="store_true", help="write only the summaries")
     parser.add_argument("--pixel-size", type=float, default=DEFAULT_PIXEL_SIZE, help="map pixel in kpc (default 60)")
-    parser.add_argument("--softening-dm", type=float, default=DEFAULT_SOFTENING_DM,
-                        help="DM softening for potentials, kpc (default 20)")
-    parser.add_argument("--softening-gas", type=float, default=DEFAULT_SOFTENING_GAS,
-                        help="gas softening for potentials, kpc (default 10)")
+    parser.add_argument("--softening-dm", type=float, default=None,
+                        help="DM softening for potentials, kpc (default: the snapshot's Softenings)")
+    parser.add_argument("--softening-gas", type=float, default=None,
+                        help="gas softening for potentials, kpc (default: the snapshot's Softenings)")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     return parser
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .potential import DEFAULT_SOFTENING_DM, DEFAULT_SOFTENING_GAS, lowest_energy_particle, softening_squared
+from .potential import lowest_energy_particle, particle_softening_squared
 from .sph import DEFAULT_NEIGHBOURS, gas_density
 from .thermo import background_density
 
@@ -54,12 +54,13 @@ class ClusterInfo:
         return self.centre_min_energy
 
 
-def minimum_energy_centre(snap, softening_dm: float = DEFAULT_SOFTENING_DM,
-                          softening_gas: float = DEFAULT_SOFTENING_GAS, theta: float = 0.7):
+def minimum_energy_centre(snap, softening_dm: float | None = None, softening_gas: float | None = None,
+                          theta: float = 0.7):
     """(position, species, index) of the particle with the lowest 1/2 |v|^2 + phi.
 
     Uses the snapshot's potentials when every species carries them, otherwise the
-    symmetrised-Plummer tree potential of :mod:`disph.analysis.potential`.
+    symmetrised-Plummer tree potential of :mod:`disph.analysis.potential` with the snapshot's
+    softenings (or ``softening_dm`` / ``softening_gas`` in kpc where given).
     """
     parts = snap.species()
     combined = snap.combined()
@@ -69,7 +70,7 @@ def minimum_energy_centre(snap, softening_dm: float = DEFAULT_SOFTENING_DM,
         energy = 0.5 * np.einsum("ij,ij->i", v, v) + phi
         k = int(np.argmin(energy))
     else:
-        eps2 = softening_squared(combined["is_gas"], softening_gas, softening_dm)
+        eps2 = particle_softening_squared(snap, softening_gas, softening_dm)
         k, _, _ = lowest_energy_particle(combined["positions"], combined["velocities"], combined["masses"], eps2,
                                          theta=theta)
     species = "gas" if combined["is_gas"][k] else "dm"
@@ -113,8 +114,8 @@ def density_weighted_centre(positions: np.ndarray, densities: np.ndarray) -> np.
     return (w[:, None] * positions).sum(axis=0) / w.sum()
 
 
-def find_cluster(snap, *, overdensity: float = 200.0, softening_dm: float = DEFAULT_SOFTENING_DM,
-                 softening_gas: float = DEFAULT_SOFTENING_GAS, theta: float = 0.7,
+def find_cluster(snap, *, overdensity: float = 200.0, softening_dm: float | None = None,
+                 softening_gas: float | None = None, theta: float = 0.7,
                  n_neighbours: int = DEFAULT_NEIGHBOURS, min_particles: int = 32) -> ClusterInfo:
     """Identify the cluster (seed §3.3): lowest-energy centre, R200, M200, gas fraction, Eq.-6 centre.
 

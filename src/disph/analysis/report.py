@@ -30,7 +30,6 @@ from .clumps import (
 )
 from .halo import AnalysisWarning, find_cluster
 from .maps import DEFAULT_PIXEL_SIZE, make_maps
-from .potential import DEFAULT_SOFTENING_DM, DEFAULT_SOFTENING_GAS
 from .profiles import entropy_core, entropy_distribution, radial_profiles
 from .reference import REFERENCE_VALUES
 from .snapshot import find_snapshots, load_snapshot
@@ -122,8 +121,8 @@ def _unique_labels(run_dirs, labels):
 
 
 def analyze_runs(run_dirs, output_dir, labels=None, *, clumps: str = "last", maps: bool = True,
-                 pixel_size: float = DEFAULT_PIXEL_SIZE, softening_dm: float = DEFAULT_SOFTENING_DM,
-                 softening_gas: float = DEFAULT_SOFTENING_GAS, figures: bool = True, verbose: bool = True) -> dict:
+                 pixel_size: float = DEFAULT_PIXEL_SIZE, softening_dm: float | None = None,
+                 softening_gas: float | None = None, figures: bool = True, verbose: bool = True) -> dict:
     """Analyse every snapshot of every run, write figures and summaries to ``output_dir``.
 
     clumps: "none", "last" (default: last snapshot of each run), "late" (also every

@@ -93,13 +93,27 @@ def plummer_potential(r, mass: float, scale: float):
     return -G * mass / np.sqrt(np.asarray(r) ** 2 + scale * scale)
 
 
+SYNTHETIC_SOFTENING_GAS = 10.0
+SYNTHETIC_SOFTENING_DM = 20.0
+"""Softenings (kpc) synthetic snapshots carry unless given: the seed's Table 1 values."""
+
+
 def make_snapshot(gas: dict | None, dm: dict | None, **kwargs) -> Snapshot:
-    """Snapshot from dicts of arrays (keys as in GasParticles / ParticleSpecies)."""
-    return Snapshot(
-        gas=None if gas is None else GasParticles(**gas),
-        dm=None if dm is None else ParticleSpecies(**dm),
-        **kwargs,
-    )
+    """Snapshot from dicts of arrays (keys as in GasParticles / ParticleSpecies).
+
+    Species without ``softening`` get SYNTHETIC_SOFTENING_GAS / SYNTHETIC_SOFTENING_DM, as a run's
+    snapshot would store them.
+    """
+    species = []
+    for fields, cls, softening in ((gas, GasParticles, SYNTHETIC_SOFTENING_GAS),
+                                   (dm, ParticleSpecies, SYNTHETIC_SOFTENING_DM)):
+        if fields is None:
+            species.append(None)
+            continue
+        fields = dict(fields)
+        fields.setdefault("softening", np.full(len(fields["masses"]), softening))
+        species.append(cls(**fields))
+    return Snapshot(gas=species[0], dm=species[1], **kwargs)
 
 
 def synthetic_cluster(n_per_species: int = 64**3, seed: int = 2016, m200: float = 1.2e15,
