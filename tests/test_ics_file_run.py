@@ -112,7 +112,10 @@ def test_disph_ic_file_runs_and_bad_files_are_named(builtin, tmp_path, capsys):
     path = write_initial_conditions(tmp_path / "sb16.hdf5", ics)
     assert detect_format(path) == "disph"
     read = load_initial_conditions(path)
-    assert np.array_equal(read.gas_positions, ics.gas_positions)
+    # snapshots store x + Shift in [0, BoxSize) (SWIFT's convention): the round trip rounds to a few
+    # ulp of BoxSize (~2.02 max|x|)
+    box = 2.02 * np.abs(ics.gas_positions).max()
+    np.testing.assert_allclose(read.gas_positions, ics.gas_positions, rtol=0, atol=4 * np.finfo(float).eps * box)
     assert main(["run", "--ics", str(path), "--output", str(tmp_path / "run"), "--quiet", "--set",
                  "initial_conditions.z_end=62.0", "--set", "initial_conditions.output_redshifts=[62.0]"]) == 0
     with h5py.File(tmp_path / "run" / "snapshot_0000.hdf5", "r") as f:

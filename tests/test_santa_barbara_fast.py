@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from disph.cosmological_run import SantaBarbaraConfig, build_simulation
 from disph import cosmology
+from disph.cosmological_run import SantaBarbaraConfig, build_simulation
 
 
 def _short_run(fast: bool):
