@@ -378,7 +378,7 @@ def _cmd_analyze(args) -> int:
     from .config import Spec, check_value
 
     for name, unit in (("pixel_size", "kpc"), ("softening_dm", "kpc"), ("softening_gas", "kpc")):
-        check_value("analyze", name, getattr(args, name), Spec("float", unit, low=0.0, open_low=True),
+        check_value("analyze", name, getattr(args, name), Spec("float", unit, low=0.0, open_low=True, optional=True),
                     "--" + name.replace("_", "-"))
 
     return run_analyze(args)
@@ -387,14 +387,10 @@ def _cmd_analyze(args) -> int:
 def _check_ics_santa_barbara_options(args) -> None:
     for key, option in (("grid_size", "--grid-size"), ("seed", "--seed"), ("z_start", "--z-start"),
                         ("softening_dm", "--softening-dm"), ("softening_gas", "--softening-gas"),
-                        ("peak_overdensity_z0", "--peak-overdensity-z0")):
+                        ("peak_overdensity_z0", "--peak-overdensity-z0"), ("peak_height", "--peak-height")):
         _check_option("santa_barbara", key, getattr(args, key), option)
     if args.parent_grid_size is not None:
         _check_option("santa_barbara", "grid_size", args.parent_grid_size, "--parent-grid-size")
-    from .config import Spec, check_value
-
-    check_value("santa_barbara", "peak_height", args.peak_height, Spec("float", "sigma_G", low=-20.0, high=20.0),
-                "--peak-height")
 
 
 def _cmd_ics(args) -> int:
