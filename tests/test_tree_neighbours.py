@@ -74,3 +74,29 @@ def test_too_few_particles_raise():
     tree = build_octree(x, 3, False)
     with pytest.raises(ValueError, match="50 gas particles cannot reach the neighbour target 128"):
         solve_smoothing_lengths(tree, x, np.full(50, 0.1), NeighbourSettings())
+
+
+def test_smoothing_lengths_from_no_guess_take_one_pass_on_the_sod_ics():
+    """Sod ICs without H (physics.md §11.1): the leaf number-density guess is good enough that
+    the solver settles every particle in one pass over its leaves (the cost of about one
+    density loop), with the exact neighbour counts."""
+    from disph.ics.problems import sod_tube_3d
+    from disph.neighbours import smoothing_length_from_tree
+
+    problem = sod_tube_3d(32)
+    x = problem.gas.positions
+    box = np.asarray(problem.box_size)
+    tree = build_octree(x, 3, True, box, leaf_size=64)
+    h = np.zeros(len(x))
+    smoothing_length_from_tree(tree, 128.0, h)
+    assert (h > 0).all()
+    counts, passes = solve_smoothing_lengths(tree, x, h, NeighbourSettings(), return_passes=True)
+    assert passes == 1
+    sample = np.random.default_rng(0).choice(len(x), 400, replace=False)
+    dx = x[sample, None, :] - x[None, :, :]
+    dx -= box * np.round(dx / box)
+    brute = (np.sqrt((dx**2).sum(-1)) < h[sample, None]).sum(1)
+    assert np.array_equal(brute, counts[sample])
+    # never below the window; above it only where a lattice shell of equal distances straddles
+    # the 128th neighbour (the solver then includes the whole shell)
+    assert brute.min() >= 120

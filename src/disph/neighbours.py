@@ -238,8 +238,10 @@ def solve_smoothing_lengths(
     smoothing_length: np.ndarray,
     settings: NeighbourSettings,
     active: np.ndarray | None = None,
-) -> np.ndarray:
-    """Update ``smoothing_length`` in place for the active particles; return neighbour counts.
+    return_passes: bool = False,
+):
+    """Update ``smoothing_length`` in place for the active particles; return neighbour counts
+    (and, with ``return_passes``, the number of passes over the pending particles' leaves).
 
     ``positions`` (N, 3) and ``smoothing_length`` (N,) are indexed like the tree's
     particles.  ``smoothing_length`` must hold a positive first guess (any scale:
@@ -281,6 +283,7 @@ def solve_smoothing_lengths(
             float(tolerance), volume_unit, settings.max_iterations, counts, needs_more,
         )
         if not pending.any():
+            passes = _round + 1
             break
         grown = np.flatnonzero(needs_more)
         if grown.size:
@@ -296,7 +299,7 @@ def solve_smoothing_lengths(
     else:
         i = int(np.flatnonzero(pending)[0])
         raise RuntimeError(f"smoothing length of particle {i} did not converge (H = {smoothing_length[i]:g})")
-    return counts
+    return (counts, passes) if return_passes else counts
 
 
 def _leaf_index_of_particles(tree: Octree) -> np.ndarray:
@@ -305,6 +308,36 @@ def _leaf_index_of_particles(tree: Octree) -> np.ndarray:
         s = tree.node_start[node]
         leaf_of[tree.order[s : s + tree.node_count[node]]] = li
     return leaf_of
+
+
+@nb.njit(cache=True)
+def _leaf_number_density_guess(dim, periodic, box_size, order, leaves, node_start, node_count, node_half_size,
+                               target, volume_unit, flag, smoothing_length):
+    for li in range(leaves.size):
+        leaf = leaves[li]
+        volume = 1.0
+        for d in range(dim):
+            side = 2.0 * node_half_size[leaf]
+            if periodic:
+                side = min(side, box_size[d])  # a cell of a long box may reach past its short sides
+            volume *= side
+        density = node_count[leaf] / volume
+        h = (target / (volume_unit * density)) ** (1.0 / dim)
+        for k in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
+            if flag[order[k]]:
+                smoothing_length[order[k]] = h
+
+
+def smoothing_length_from_tree(tree: Octree, target: float, smoothing_length: np.ndarray,
+                               flag: np.ndarray | None = None) -> None:
+    """First guess of H for the flagged particles (all if None), in place, from the number
+    density of their tree leaf: H = (target / (V_D n_leaf))^(1/D), n_leaf = particles / cell
+    volume (physics.md §1.4 step 1 with the local density of the leaf instead of a global one).
+    On a lattice a leaf holds whole lattice cells, so the guess is within a few per cent."""
+    flags = np.ones(tree.num_particles, dtype=np.bool_) if flag is None else np.ascontiguousarray(flag, dtype=np.bool_)
+    _leaf_number_density_guess(tree.dim, tree.periodic, tree.box_size, tree.order, tree.leaves, tree.node_start,
+                               tree.node_count, tree.node_half_size, float(target), VOLUME_UNIT_SPHERE[tree.dim - 1],
+                               flags, smoothing_length)
 
 
 def initial_smoothing_length(masses: np.ndarray, density: float | np.ndarray, target: float, dim: int) -> np.ndarray:

@@ -49,3 +49,25 @@ def test_sod_l1_errors_small_and_converging(sod_results, scheme):
         assert fine[name] < 0.85 * coarse[name], (scheme, name, coarse[name], fine[name])
     # global time steps with the Appendix B scheme: total energy to a fraction of a per cent
     assert energy_error < 3e-4  # measured 3.3e-5 at resolution 32
+
+
+def test_a_run_without_smoothing_lengths_equals_the_run_given_them():
+    """ICs without H: the first solve gives the H that a run given them keeps, and the two
+    runs agree bitwise (issue: smoothing lengths from no guess)."""
+    from disph.simulation import TimeSettings
+
+    def run(h):
+        problem = sod_tube_3d(16)
+        config = HydroConfig(scheme="disph", dim=3, gamma=problem.gamma, periodic=True, box_size=problem.box_size)
+        problem.gas.smoothing_length[:] = h
+        sim = Simulation(problem.gas, config, timestep=TimeSettings(courant=0.2, individual=True))
+        sim.initialise()
+        first_h = sim.gas.smoothing_length[np.argsort(sim.gas.ids)].copy()
+        sim.run(0.05)
+        order = np.argsort(sim.gas.ids)
+        return first_h, sim.gas.positions[order], sim.gas.internal_energy[order], sim.step_count
+
+    solved_h, x0, u0, steps0 = run(0.0)
+    given_h, x1, u1, steps1 = run(solved_h)
+    assert np.array_equal(solved_h, given_h) and steps0 == steps1 > 3
+    assert np.array_equal(x0, x1) and np.array_equal(u0, u1)

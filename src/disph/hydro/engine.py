@@ -31,6 +31,7 @@ from ..neighbours import (
     compact_within_either,
     fill_distances,
     leaf_candidates,
+    smoothing_length_from_tree,
     solve_smoothing_lengths,
 )
 from ..particles import ParticleSet, check_finite
@@ -452,9 +453,9 @@ class HydroSolver:
                               gas.pressure, gas.density_scheme, gas.soundspeed)
         unset = active & ~(h > 0)
         if unset.any():
-            # No previous support: start from the mean spacing; the solver finds the rest.
-            extent = np.ptp(gas.positions[:, : cfg.dim], axis=0).max() or 1.0
-            h[unset] = extent * (cfg.neighbours.target / len(gas)) ** (1.0 / cfg.dim)
+            # No previous support: start from the number density of each particle's leaf;
+            # the solver finds the rest (usually in one pass).
+            smoothing_length_from_tree(tree, cfg.neighbours.target, h, unset)
             solve_smoothing_lengths(tree, gas.positions, h, cfg.neighbours, unset)
         offsets, nodes = self._lists(tree, h, active)
         self._run_density(tree, offsets, nodes, gas, active)
