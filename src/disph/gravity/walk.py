@@ -120,7 +120,7 @@ def group_nodes(first_child, num_children, count, group_size):
     return out[:n]
 
 
-@nb.njit(inline="always", fastmath=True, error_model="numpy")
+@nb.njit(inline="always", fastmath={"nnan", "ninf", "nsz", "arcp", "afn", "contract"}, error_model="numpy")
 def _fast_inverse_sqrt(r2):
     """1/sqrt(r2) from the single-precision hardware estimate refined by one float64 Newton step:
     relative error < 1e-13, far below the tree's truncation error.  Needs r2 inside float32's
@@ -129,7 +129,7 @@ def _fast_inverse_sqrt(r2):
     return y * (1.5 - 0.5 * r2 * y * y)
 
 
-@nb.njit(inline="always", fastmath=True, error_model="numpy")
+@nb.njit(inline="always", fastmath={"nnan", "ninf", "nsz", "arcp", "afn", "contract"}, error_model="numpy")
 def _particle_term(dx, dy, dz, rinv, m):
     """Symmetrised Plummer pair term (physics.md §6.1), G omitted: (a_x, a_y, a_z, phi)."""
     mr = m * rinv
@@ -137,7 +137,7 @@ def _particle_term(dx, dy, dz, rinv, m):
     return -mr3 * dx, -mr3 * dy, -mr3 * dz, -mr
 
 
-@nb.njit(inline="always", fastmath=True, error_model="numpy")
+@nb.njit(inline="always", fastmath={"nnan", "ninf", "nsz", "arcp", "afn", "contract"}, error_model="numpy")
 def _quadrupole_term(dx, dy, dz, rinv, m, txx, txy, txz, tyy, tyz, tzz, tau):
     """Cell term of physics.md §6.2, G omitted: (a_x, a_y, a_z, phi).
 
@@ -157,64 +157,83 @@ def _quadrupole_term(dx, dy, dz, rinv, m, txx, txy, txz, tyy, tyz, tzz, tau):
     return radial * dx + rinv5 * ux, radial * dy + rinv5 * uy, radial * dz + rinv5 * uz, phi
 
 
-@nb.njit(cache=True, fastmath=True, error_model="numpy")
-def _sum_particles(xi, yi, zi, e2i, n, px, py, pz, pm, pe2, fast):
+# Fast-math flags without "reassoc": a reassociating compiler may sum in a different order
+# in a fresh compile and in code loaded from the numba cache (measured: the walk's results then
+# differ at round-off between the two).  Instead, the pair terms are computed in one loop into a
+# work array (element by element, which vectorises as written) and summed in a second loop in
+# a fixed order, so every build gives the same bits.
+_FASTMATH = {"nnan", "ninf", "nsz", "arcp", "afn", "contract"}
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _sum_row(w, n):
+    """Sum of w[:n] as four interleaved partial sums combined in a fixed order."""
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    s3 = 0.0
+    n4 = n - n % 4
+    for j in range(0, n4, 4):
+        s0 += w[j]
+        s1 += w[j + 1]
+        s2 += w[j + 2]
+        s3 += w[j + 3]
+    for j in range(n4, n):
+        s0 += w[j]
+    return (s0 + s1) + (s2 + s3)
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _sum_terms(wx, wy, wz, wp, n):
+    return _sum_row(wx, n), _sum_row(wy, n), _sum_row(wz, n), _sum_row(wp, n)
+
+
+@nb.njit(cache=True, fastmath=_FASTMATH, error_model="numpy")
+def _sum_particles(xi, yi, zi, e2i, n, px, py, pz, pm, pe2, fast, work):
+    wx = work[0]
+    wy = work[1]
+    wz = work[2]
+    wp = work[3]
     # Two copies of the loop (estimated or exact 1/sqrt) so that each vectorises cleanly; this loop
     # is bound by the square root and division, so the estimate pays (about 1.8x).
-    ax = 0.0
-    ay = 0.0
-    az = 0.0
-    phi = 0.0
     if fast:
         for j in range(n):
             dx = xi - px[j]
             dy = yi - py[j]
             dz = zi - pz[j]
             rinv = _fast_inverse_sqrt(dx * dx + dy * dy + dz * dz + (e2i + pe2[j]))
-            bx, by, bz, bphi = _particle_term(dx, dy, dz, rinv, pm[j])
-            ax += bx
-            ay += by
-            az += bz
-            phi += bphi
+            wx[j], wy[j], wz[j], wp[j] = _particle_term(dx, dy, dz, rinv, pm[j])
     else:
         for j in range(n):
             dx = xi - px[j]
             dy = yi - py[j]
             dz = zi - pz[j]
             rinv = 1.0 / np.sqrt(dx * dx + dy * dy + dz * dz + (e2i + pe2[j]))
-            bx, by, bz, bphi = _particle_term(dx, dy, dz, rinv, pm[j])
-            ax += bx
-            ay += by
-            az += bz
-            phi += bphi
-    return ax, ay, az, phi
+            wx[j], wy[j], wz[j], wp[j] = _particle_term(dx, dy, dz, rinv, pm[j])
+    return _sum_terms(wx, wy, wz, wp, n)
 
 
-@nb.njit(cache=True, fastmath=True, error_model="numpy")
-def _sum_cells_quadrupole(xi, yi, zi, e2i, n, cx, cy, cz, cm, ce2, txx, txy, txz, tyy, tyz, tzz, tau):
+@nb.njit(cache=True, fastmath=_FASTMATH, error_model="numpy")
+def _sum_cells_quadrupole(xi, yi, zi, e2i, n, cx, cy, cz, cm, ce2, txx, txy, txz, tyy, tyz, tzz, tau, work):
+    wx = work[0]
+    wy = work[1]
+    wz = work[2]
+    wp = work[3]
     # Exact 1/sqrt here: this loop is bound by its multiply-adds, and the hardware square root and
     # division run beside them (the estimate + Newton step would only add multiply-adds).
-    ax = 0.0
-    ay = 0.0
-    az = 0.0
-    phi = 0.0
     for j in range(n):
         dx = xi - cx[j]
         dy = yi - cy[j]
         dz = zi - cz[j]
         rinv = 1.0 / np.sqrt(dx * dx + dy * dy + dz * dz + (e2i + ce2[j]))
-        bx, by, bz, bphi = _quadrupole_term(dx, dy, dz, rinv, cm[j], txx[j], txy[j], txz[j], tyy[j], tyz[j], tzz[j],
-                                            tau[j])
-        ax += bx
-        ay += by
-        az += bz
-        phi += bphi
-    return ax, ay, az, phi
+        wx[j], wy[j], wz[j], wp[j] = _quadrupole_term(
+            dx, dy, dz, rinv, cm[j], txx[j], txy[j], txz[j], tyy[j], tyz[j], tzz[j], tau[j])
+    return _sum_terms(wx, wy, wz, wp, n)
 
 
-@nb.njit(cache=True, fastmath=True, error_model="numpy")
-def _sum_cells_monopole(xi, yi, zi, e2i, n, cx, cy, cz, cm, ce2, fast):
-    return _sum_particles(xi, yi, zi, e2i, n, cx, cy, cz, cm, ce2, fast)
+@nb.njit(cache=True, fastmath=_FASTMATH, error_model="numpy")
+def _sum_cells_monopole(xi, yi, zi, e2i, n, cx, cy, cz, cm, ce2, fast, work):
+    return _sum_particles(xi, yi, zi, e2i, n, cx, cy, cz, cm, ce2, fast, work)
 
 
 @nb.njit(cache=True)
@@ -295,6 +314,7 @@ def walk_groups(xs, ys, zs, ms, e2s, targets, group_offsets, first_child, num_ch
         ccap = 2048
         plist = np.empty((5, pcap))
         clist = np.empty((12, ccap))
+        work = np.empty((4, pcap))
         stack = np.empty(1024, dtype=np.int64)  # depth <= 21 levels x 7 siblings waiting
         chunk = chunk_order[task]
         for g in range(chunk_bounds[chunk], chunk_bounds[chunk + 1]):
@@ -324,6 +344,7 @@ def walk_groups(xs, ys, zs, ms, e2s, targets, group_offsets, first_child, num_ch
                 ccap *= 2
                 plist = np.empty((5, pcap))
                 clist = np.empty((12, ccap))
+                work = np.empty((4, pcap))
             list_sizes[g, 0] = npart
             list_sizes[g, 1] = ncell
             px = plist[0]
@@ -349,13 +370,13 @@ def walk_groups(xs, ys, zs, ms, e2s, targets, group_offsets, first_child, num_ch
                 yi = ys[k]
                 zi = zs[k]
                 e2i = e2s[k]
-                ax, ay, az, phi = _sum_particles(xi, yi, zi, e2i, npart, px, py, pz, pm, pe2, fast)
+                ax, ay, az, phi = _sum_particles(xi, yi, zi, e2i, npart, px, py, pz, pm, pe2, fast, work)
                 if quadrupole:
                     bx, by, bz, bphi = _sum_cells_quadrupole(
-                        xi, yi, zi, e2i, ncell, cx, cy, cz, cm, ce2, txx, txy, txz, tyy, tyz, tzz, tau)
+                        xi, yi, zi, e2i, ncell, cx, cy, cz, cm, ce2, txx, txy, txz, tyy, tyz, tzz, tau, work)
                 else:
                     bx, by, bz, bphi = _sum_cells_monopole(
-                        xi, yi, zi, e2i, ncell, cx, cy, cz, cm, ce2, fast)
+                        xi, yi, zi, e2i, ncell, cx, cy, cz, cm, ce2, fast, work)
                 acc[t, 0] = ax + bx
                 acc[t, 1] = ay + by
                 acc[t, 2] = az + bz
