@@ -16,7 +16,7 @@ tree by tree).  Runs:
 * ``evrard``: the example ``examples/Gravity/EvrardCollapse_3D`` (20,672 particles, DISPH,
   to t = 3, 31 snapshots); accuracy: relative energy error.
 * ``sb32_ssph`` / ``sb32_disph``: Santa Barbara 2 x 32^3 to z = 0 (default outputs);
-  accuracy: R200, M200, f_gas at z = 0.  ``--fast`` adds FAST (physics.md §7.5) runs.
+  accuracy: R200, M200, f_gas at z = 0.  ``--fast`` adds FAST (theory.md §7.5) runs.
 
 Phases are the exclusive wall time inside named functions, wrapped at run time (no
 timers in the code itself): tree (hydro octree + reorder), lists (leaf interaction

@@ -14,7 +14,7 @@ MYR_S = MEGAYEAR_CGS
 
 
 def test_reference_numbers_of_physics_md():
-    # physics.md §8.5 quotes 4 significant figures: rho_crit = 69.38 Msun/kpc^3, t(63) = 25.46 Myr,
+    # theory.md §8.5 quotes 4 significant figures: rho_crit = 69.38 Msun/kpc^3, t(63) = 25.46 Myr,
     # t0 = 13.037 Gyr, H(z=63) = 25,600 km/s/Mpc.
     assert math.isclose(cosmology.critical_density_today(0.5), 69.38, rel_tol=2e-4)
     t63_myr = float(cosmology.cosmic_time(63.0)) * ASTRO_UNITS.time_cgs / MYR_S
@@ -44,7 +44,7 @@ def test_ages_agree_with_astropy():
 
 
 def test_power_spectrum_normalisation():
-    # physics.md §8.1: A = 4.34e6 Mpc^4 for sigma8 = 0.9, Gamma = 0.5 (3 significant figures);
+    # theory.md §8.1: A = 4.34e6 Mpc^4 for sigma8 = 0.9, Gamma = 0.5 (3 significant figures);
     # the Gaussian sigma at R_G = 10 Mpc over all k is 0.682.
     amplitude = cosmology.power_spectrum_amplitude(0.9, 0.5, 0.5)
     assert math.isclose(amplitude, 4.34e6, rel_tol=2e-3)

@@ -1,4 +1,4 @@
-"""Evrard (1988) collapse with self-gravity, block steps and the limiter (physics.md §11.6),
+"""Evrard (1988) collapse with self-gravity, block steps and the limiter (theory.md §11.6),
 at a CI size: N ~ 2,000 particles to t = 3 (collapse, bounce and the settled core)."""
 
 import numpy as np
@@ -41,7 +41,7 @@ def test_energy_conserved_with_block_steps(evrard_run):
 def test_energy_curves_follow_the_1d_reference(evrard_run):
     t, kinetic, thermal = evrard_run[:, 0], evrard_run[:, 1], evrard_run[:, 2]
     reference = evrard_reference(n_shells=1000, t_end=T_END)
-    k_time, k_peak = reference.extremum("kinetic")  # 0.88, 0.45 (physics.md §11.6)
+    k_time, k_peak = reference.extremum("kinetic")  # 0.88, 0.45 (theory.md §11.6)
     th_time, th_peak = reference.extremum("thermal")  # 1.07, 1.76
     # The timing of the collapse and bounce is set by gravity and is resolved already:
     assert abs(t[np.argmax(kinetic)] - k_time) <= 0.1

@@ -1,5 +1,5 @@
 """The Evrard example end to end at a tiny size: the CLI run with the example's parameter
-file, then the example's plot script against the 1D reference (physics.md §11.6)."""
+file, then the example's plot script against the 1D reference (theory.md §11.6)."""
 
 import json
 import subprocess
@@ -29,7 +29,7 @@ def test_evrard_example_runs_and_plots(tmp_path):
         # To t = 0.8 (before the bounce) the N = 20,672 run keeps energy to 3e-4; at ~900
         # particles the collapse is smoothed over a seventh of the mass, allow 3e-3.
         assert run["snapshot_energy_error_max"] < 3e-3
-        # Infall before the bounce: E_kin(0.8) = 0.413 in the 1D reference (physics.md §11.6).
+        # Infall before the bounce: E_kin(0.8) = 0.413 in the 1D reference (theory.md §11.6).
         # At 912 particles 128 neighbours span a seventh of the mass and the infall is
         # smoothed: measured 0.24 for both schemes; assert the collapse is under way and not
         # faster than the reference.

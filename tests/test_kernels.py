@@ -1,4 +1,4 @@
-"""Kernel normalisation and derivatives (physics.md §1.1–1.2)."""
+"""Kernel normalisation and derivatives (theory.md §1.1–1.2)."""
 
 import numpy as np
 import pytest
@@ -32,7 +32,7 @@ def test_derivatives_match_finite_differences(kernel, dim):
 
 def test_compact_support_and_known_values():
     assert kernel_value(np.array([1.0, 1.5]), 1.0, 3).tolist() == [0.0, 0.0]
-    assert abs(kernel_value(np.array([0.0]), 1.0, 3)[0] - 495 / (32 * np.pi)) < 1e-14  # physics.md §1.1
+    assert abs(kernel_value(np.array([0.0]), 1.0, 3)[0] - 495 / (32 * np.pi)) < 1e-14  # theory.md §1.1
     assert abs(kernel_gamma("wendland_c4", 3) - 2.207940) < 1e-6
     with pytest.raises(ValueError, match="unknown kernel"):
         kernel_value(np.array([0.1]), 1.0, 3, "gauss")

@@ -26,7 +26,7 @@ def test_fast_is_on_in_the_santa_barbara_run():
 def test_fast_gives_gas_separate_longer_gravity_steps():
     with_fast, without = _short_run(True), _short_run(False)
     gas = with_fast.gas
-    # hydro step <= gravity step (physics.md §7.5), and some gas particles have strictly longer
+    # hydro step <= gravity step (theory.md §7.5), and some gas particles have strictly longer
     # gravity steps (measured: 18 of 2112 after 6 steps)
     assert np.all(gas.grav_bin >= gas.time_bin)
     assert np.count_nonzero(gas.grav_bin > gas.time_bin) >= 5

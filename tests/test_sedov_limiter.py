@@ -1,5 +1,5 @@
 """Sedov–Taylor blast with hierarchical time steps: the time-step limiter's effect
-(physics.md §7.4, §11.2) is measured, not assumed."""
+(theory.md §7.4, §11.2) is measured, not assumed."""
 
 import numpy as np
 import pytest
@@ -45,7 +45,7 @@ def sedov_runs():
 def test_limiter_keeps_energy_and_shock_position(sedov_runs):
     on = sedov_runs[True]
     assert on["wakeups"] > 0
-    # Measured (DISPH, 20^3): energy error 7.9e-5 (physics.md §11.2 asks < 1e-3), swept
+    # Measured (DISPH, 20^3): energy error 7.9e-5 (theory.md §11.2 asks < 1e-3), swept
     # radius 1.088 x exact; at 28^3 the radius came to 1.065 x (the kernel's precursor,
     # H ~ R/2 here, shrinks with resolution).
     assert on["energy_error"] < 1e-3

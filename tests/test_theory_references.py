@@ -1,7 +1,7 @@
 """Every "§" reference to the theory document names a section that exists in docs/theory.md.
 
-Source comments cite sections as ``theory.md §X.Y`` (older ones still say ``physics.md §X.Y``,
-the document's previous name; both spellings are checked against the same headings).  A
+Source comments cite sections as ``theory.md §X.Y``; no file names the document by its
+draft name ``physics.md``, which the repository does not ship.  A
 citation may continue with further sections (``§8.5, §8.6``, ``§8.1/§8.5``) or a range
 (``§6.1–6.2``, ``§8.3-8.4``); every section named, range ends included, must be a heading of
 docs/theory.md.
@@ -21,7 +21,7 @@ SCANNED = ("src", "tests", "examples", "benchmarks", "scripts", "docs")
 SUFFIXES = {".py", ".md", ".toml", ".sh", ".txt", ".cfg", ".rst"}
 
 _SECTION = r"\d+(?:\.\d+)*"
-_DOCUMENT = r"(?:theory|physics)\.md"
+_DOCUMENT = r"theory\.md"
 # a citation: the document name, then one section and any number of ", §Y" / "/§Y" / "–Y" continuations
 CITATION = re.compile(
     _DOCUMENT + r"[ \t]*(?:\n[ \t#*]*)?§[ \t]*(" + _SECTION + r")((?:[ \t]*(?:,[ \t]*§|/[ \t]*§|and[ \t]+§|[–-])[ \t]*"
@@ -68,8 +68,8 @@ def _all_citations() -> list[tuple[str, int, str]]:
 
 def test_parser_on_known_forms():
     text = (
-        "(physics.md §8.5, §8.6) and theory.md §6.1–6.2; see physics.md §0. Also\n"
-        "physics.md §8.3-8.4): theory.md §8.1/§8.5, physics.md §8.1: 1.31, physics.md\n"
+        "(theory.md §8.5, §8.6) and theory.md §6.1–6.2; see theory.md §0. Also\n"
+        "theory.md §8.3-8.4): theory.md §8.1/§8.5, theory.md §8.1: 1.31, theory.md\n"
         "§7.2 wrapped; theory.md §11"
     )
     assert cited_sections(text) == ["8.5", "8.6", "6.1", "6.2", "0", "8.3", "8.4", "8.1", "8.5", "8.1", "7.2", "11"]
@@ -92,7 +92,14 @@ def test_every_section_reference_resolves():
     assert not dangling, "references to sections missing from docs/theory.md:\n" + "\n".join(dangling)
 
 
-@pytest.mark.parametrize("reference", ["theory.md §13.9", "physics.md §8.1, §8.12"])
+@pytest.mark.parametrize("reference", ["theory.md §13.9", "theory.md §8.1, §8.12"])
 def test_a_dangling_reference_is_detected(reference):
     sections = theory_sections(THEORY.read_text(encoding="utf-8"))
     assert any(s not in sections for s in cited_sections(reference))
+
+
+def test_no_file_cites_the_unshipped_draft():
+    draft = "physics" + ".md"
+    offenders = [str(p.relative_to(ROOT)) for p in _scanned_files() if draft in p.read_text(encoding="utf-8",
+                                                                                         errors="replace")]
+    assert not offenders, f"these files cite {draft}, which is not in the repository; cite docs/theory.md: {offenders}"

@@ -1,4 +1,4 @@
-"""Octree neighbour candidates and the smoothing-length solver (physics.md §1.3–1.5)."""
+"""Octree neighbour candidates and the smoothing-length solver (theory.md §1.3–1.5)."""
 
 import numpy as np
 import pytest
@@ -77,7 +77,7 @@ def test_too_few_particles_raise():
 
 
 def test_smoothing_lengths_from_no_guess_take_one_pass_on_the_sod_ics():
-    """Sod ICs without H (physics.md §11.1): the leaf number-density guess is good enough that
+    """Sod ICs without H (theory.md §11.1): the leaf number-density guess is good enough that
     the solver settles every particle in one pass over its leaves (the cost of about one
     density loop), with the exact neighbour counts."""
     from disph.ics.problems import sod_tube_3d

@@ -169,7 +169,7 @@ def _build_parser() -> argparse.ArgumentParser:
     ics_sub = ics.add_subparsers(dest="ics_kind", metavar="KIND", required=True)
     from .ics.santa_barbara import SB_DEFAULTS
 
-    sb = ics_sub.add_parser("santa-barbara", help="constrained SCDM Santa Barbara cluster ICs (physics.md §8)",
+    sb = ics_sub.add_parser("santa-barbara", help="constrained SCDM Santa Barbara cluster ICs (theory.md §8)",
                             description="Gaussian random field with a peak of the 10 Mpc-smoothed field at the centre "
                                         "of a 64 Mpc box (delta_G(z=0) = 1.31 = 2.35 sigma of the box's modes by "
                                         "default; --peak-height 3 for a true 3 sigma peak), Zel'dovich "

@@ -1,4 +1,4 @@
-"""The Santa Barbara cluster run (physics.md §8): ICs, the run to z = 0 in physical
+"""The Santa Barbara cluster run (theory.md §8): ICs, the run to z = 0 in physical
 coordinates with a vacuum boundary, snapshots at chosen redshifts, checkpoints.
 
 Units: kpc, km/s, Msun (``disph.units.ASTRO_UNITS``); times are EdS cosmic times.
@@ -55,7 +55,7 @@ class SantaBarbaraConfig:
     ``grid_size``: particles per dimension of the IC lattice (2 x ~0.52 N^3 particles in
     the sphere); ``scheme``: ``"ssph"`` or ``"disph"``; ``conductivity_alpha_max``: switch on
     artificial conductivity with this alpha_AC,max (None = off); ``peak_overdensity_z0``:
-    smoothed linear overdensity of the central peak at z = 0 (physics.md §8.1: 1.31, i.e.
+    smoothed linear overdensity of the central peak at z = 0 (theory.md §8.1: 1.31, i.e.
     0.0204 at z = 63; 2.35 sigma of the box's modes), or ``peak_height`` in sigma of the box's
     modes instead (3.0: a true 3 sigma peak; give one of the two); ``softening_grid_size``: take
     the softenings of this lattice's resolution (None = ``grid_size``) for the seed's mixed runs:
@@ -66,8 +66,8 @@ class SantaBarbaraConfig:
     below ``softening_physical_below_z`` and fixed in comoving units above it (so that at
     z = 63 they stay below the particle spacing; set it to ``z_start`` for softenings
     physical throughout); ``max_step_fraction``: largest
-    step as a fraction of cosmic time (physics.md §7.2); ``fast``: separate gravity and hydro
-    steps for the gas (FAST, Saitoh & Makino 2010, as the seed's SB runs, §3.2; physics.md §7.5);
+    step as a fraction of cosmic time (theory.md §7.2); ``fast``: separate gravity and hydro
+    steps for the gas (FAST, Saitoh & Makino 2010, as the seed's SB runs, §3.2; theory.md §7.5);
     ``checkpoint_minutes``: wall time between checkpoints (besides the one written at every
     snapshot).  ``ics``: an IC file (disph, GADGET binary or GADGET/SWIFT HDF5, see
     :mod:`disph.io.initial_conditions`) to run instead of generating the ICs, read with

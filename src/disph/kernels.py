@@ -1,6 +1,6 @@
 """SPH kernels with compact support.
 
-Convention (stated once for the whole package, physics.md §0): the
+Convention (stated once for the whole package, theory.md §0): the
 **smoothing length is the support radius H**; W(r, H) = 0 for r >= H.
 Everywhere in disph ``smoothing_length`` means H.  Only snapshot files convert
 (they store SWIFT's h = H / gamma_K, see :func:`kernel_gamma`).
@@ -31,7 +31,7 @@ CUBIC_SPLINE = 1
 
 KERNEL_IDS = {"wendland_c4": WENDLAND_C4, "cubic_spline": CUBIC_SPLINE}
 
-# Normalisations C_D (physics.md §1.1 for Wendland C4; cubic spline with support H).
+# Normalisations C_D (theory.md §1.1 for Wendland C4; cubic spline with support H).
 _NORM = np.array(
     [
         [1.5, 9.0 / math.pi, 495.0 / (32.0 * math.pi)],  # Wendland C4, D = 1, 2, 3
@@ -39,7 +39,7 @@ _NORM = np.array(
     ]
 )
 
-# H / h_DA with h_DA = 2 sigma (Dehnen & Aly 2012; SWIFT's kernel_gamma), physics.md §0.
+# H / h_DA with h_DA = 2 sigma (Dehnen & Aly 2012; SWIFT's kernel_gamma), theory.md §0.
 _GAMMA = np.array(
     [
         [1.936492, 2.171239, 2.207940],
@@ -150,7 +150,7 @@ def kernel_dw_over_q(kid, dim, q):
 
 @nb.njit(inline="always", cache=True)
 def kernel_dwh(kid, dim, q):
-    """C_D [D w_D(q) + q w_D'(q)], so that dW/dH = -kernel_dwh / H^(D+1) (physics.md §1.2)."""
+    """C_D [D w_D(q) + q w_D'(q)], so that dW/dH = -kernel_dwh / H^(D+1) (theory.md §1.2)."""
     return dim * kernel_w(kid, dim, q) + q * kernel_dw(kid, dim, q)
 
 

@@ -1,4 +1,4 @@
-"""Smoothing-length solver and neighbour bookkeeping (physics.md §1.3–1.5).
+"""Smoothing-length solver and neighbour bookkeeping (theory.md §1.3–1.5).
 
 Two ways to choose the support radius H_i of each gas particle:
 
@@ -32,7 +32,7 @@ SMOOTHED = 1
 _MODES = {"count": COUNT, "smoothed": SMOOTHED}
 
 DEFAULT_NEIGHBOURS = {1: (8.0, 1.0), 2: (32.0, 2.0), 3: (128.0, 8.0)}
-"""Default (target, tolerance) of the neighbour number per dimension (physics.md §1.3)."""
+"""Default (target, tolerance) of the neighbour number per dimension (theory.md §1.3)."""
 
 
 @dataclass(frozen=True)
@@ -63,7 +63,7 @@ class NeighbourSettings:
         target, tolerance = DEFAULT_NEIGHBOURS[dim]
         values = {"target": target, "tolerance": tolerance}
         if dim < 3:
-            values["mode"] = "smoothed"  # physics.md §1.3 [choice]
+            values["mode"] = "smoothed"  # theory.md §1.3 [choice]
             values["tolerance"] = 1e-3 * target
         values.update(overrides)
         return cls(**values)
@@ -159,7 +159,7 @@ def _solve_pass(
                             cnt += 1
             needs_more[i] = False
             if mode == 0:
-                # physics.md §1.4: keep H inside the window, else jump to the exact count.
+                # theory.md §1.4: keep H inside the window, else jump to the exact count.
                 if cnt >= target - tolerance and cnt <= target + tolerance and h <= rmax:
                     neighbour_count[i] = cnt
                     pending[i] = False
@@ -187,7 +187,7 @@ def _solve_pass(
                 neighbour_count[i] = cnt
                 pending[i] = False
             else:
-                # physics.md §1.5: Newton–Raphson on F(H) = N_sph(H) - target in ln H, with a bracket.
+                # theory.md §1.5: Newton–Raphson on F(H) = N_sph(H) - target in ln H, with a bracket.
                 for a in range(m):
                     buf[a] = math.sqrt(buf[a])
                 nsph_max, _d, cnt = _nsph(kernel_id, dim, buf, m, rmax, volume_unit)
@@ -219,7 +219,7 @@ def _solve_pass(
 
 @nb.njit(inline="always", cache=True)
 def _nsph(kernel_id, dim, buf, m, h, volume_unit):
-    """N_sph(H), H dN_sph/dH (physics.md §1.5) and the integer count for distances ``buf[:m]``."""
+    """N_sph(H), H dN_sph/dH (theory.md §1.5) and the integer count for distances ``buf[:m]``."""
     wsum = 0.0
     dsum = 0.0
     cnt = 0
@@ -332,7 +332,7 @@ def smoothing_length_from_tree(tree: Octree, target: float, smoothing_length: np
                                flag: np.ndarray | None = None) -> None:
     """First guess of H for the flagged particles (all if None), in place, from the number
     density of their tree leaf: H = (target / (V_D n_leaf))^(1/D), n_leaf = particles / cell
-    volume (physics.md §1.4 step 1 with the local density of the leaf instead of a global one).
+    volume (theory.md §1.4 step 1 with the local density of the leaf instead of a global one).
     On a lattice a leaf holds whole lattice cells, so the guess is within a few per cent."""
     flags = np.ones(tree.num_particles, dtype=np.bool_) if flag is None else np.ascontiguousarray(flag, dtype=np.bool_)
     _leaf_number_density_guess(tree.dim, tree.periodic, tree.box_size, tree.order, tree.leaves, tree.node_start,
@@ -341,7 +341,7 @@ def smoothing_length_from_tree(tree: Octree, target: float, smoothing_length: np
 
 
 def initial_smoothing_length(masses: np.ndarray, density: float | np.ndarray, target: float, dim: int) -> np.ndarray:
-    """First guess H = (target m / (V_D rho))^(1/D) (physics.md §1.4 step 1)."""
+    """First guess H = (target m / (V_D rho))^(1/D) (theory.md §1.4 step 1)."""
     return (target * np.asarray(masses) / (VOLUME_UNIT_SPHERE[dim - 1] * np.asarray(density))) ** (1.0 / dim)
 
 

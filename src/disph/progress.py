@@ -1,7 +1,7 @@
 """Progress of a cosmological run in expected steps: fraction done, redshift, steps/s and an ETA.
 
 Steps are spent per e-fold of cosmic time: at first a fixed number (the step ceiling is a
-fraction of t, physics.md §7.2), then more and more as the cluster collapses and the block
+fraction of t, theory.md §7.2), then more and more as the cluster collapses and the block
 steps deepen.  The estimate counts steps per e-fold over the last ``RECENT_EFOLDS``, lets that
 count grow as exp(g ln t) with g measured over the last two ``GROWTH_EFOLDS`` windows
 (bounded to [G_MIN, G_MAX]), integrates to the end time and multiplies by the mean wall

@@ -46,7 +46,7 @@ def gas_snapshot_fields(sim: Simulation) -> dict:
         "pressure": gas.pressure,
         "alpha_visc": gas.alpha_visc,
         "mean_molecular_weight": gas.mean_molecular_weight,
-        # dimensionless runs: "temperature" is (gamma - 1) mu u (k_B / m_p = 1 units, physics.md §11.8)
+        # dimensionless runs: "temperature" is (gamma - 1) mu u (k_B / m_p = 1 units, theory.md §11.8)
         "temperature": thermo.temperature(gas.internal_energy, gas.mean_molecular_weight, gamma, units=None),
         "potential": gas.potential,
         "time_bin": gas.time_bin,

@@ -1,5 +1,5 @@
 """The run loop: hydro (+ optional gravity) + the Appendix B integrator on an integer
-timeline of hierarchical block steps, with the time-step limiter (physics.md §7).
+timeline of hierarchical block steps, with the time-step limiter (theory.md §7).
 
 This layer knows nothing about files; :mod:`disph.io` and :mod:`disph.cli` hand
 it an output callback.
@@ -36,16 +36,16 @@ class GravitySolver(Protocol):
 
 @dataclass
 class TimeSettings:
-    """Time-step control (physics.md §7.2–7.4).
+    """Time-step control (theory.md §7.2–7.4).
 
     ``courant``: C_CFL on the support radius; ``energy_factor``: Delta t <= f u/|du/dt|;
     ``acceleration_eta``: Delta t <= sqrt(2 eta eps/|a|) (with gravity); ``max_step``:
     largest step (run time units); ``max_step_fraction``: largest step as a fraction of
     the time at the start of each output segment (cosmic time in cosmological runs,
-    physics.md §7.2); ``individual``: hierarchical block steps (else one
+    theory.md §7.2); ``individual``: hierarchical block steps (else one
     global step, the smallest); ``limiter``: Saitoh & Makino (2009) limiter, neighbours
     at most ``limiter_bins`` bins (factor 2**bins) apart, with immediate wake-up;
-    ``fast``: the FAST scheme (Saitoh & Makino 2010; physics.md §7.5): gas takes separate
+    ``fast``: the FAST scheme (Saitoh & Makino 2010; theory.md §7.5): gas takes separate
     gravity steps (acceleration criterion) and hydro steps (Courant, energy, limiter),
     gravity entering as half kicks at the ends of each gravity step.
     """
@@ -135,7 +135,7 @@ class Simulation:
 
     # -- step selection -------------------------------------------------------
     def _wanted_steps(self, species: ParticleSet, is_gas: bool, part: str = "all") -> np.ndarray:
-        """Steps wanted by the criteria of physics.md §7.2; ``part``: "all", "hydro" or "gravity"."""
+        """Steps wanted by the criteria of theory.md §7.2; ``part``: "all", "hydro" or "gravity"."""
         ts = self.timestep
         dt = np.full(len(species), ts.max_step)
         if is_gas and part in ("all", "hydro"):
@@ -166,7 +166,7 @@ class Simulation:
             gm = gas_mask if gas_grav_mask is None else gas_grav_mask
             gas.grav_bin[gm] = self._new_bins(gas, gm, True, "gravity", tick, top_bin, ti_now, gas.grav_bin)
             hydro = self._new_bins(gas, gas_mask, True, "hydro", tick, top_bin, ti_now, gas.time_bin)
-            gas.time_bin[gas_mask] = np.minimum(hydro, gas.grav_bin[gas_mask])  # physics.md §7.5: hydro <= gravity
+            gas.time_bin[gas_mask] = np.minimum(hydro, gas.grav_bin[gas_mask])  # theory.md §7.5: hydro <= gravity
         else:
             gas.time_bin[gas_mask] = self._new_bins(gas, gas_mask, True, "all", tick, top_bin, ti_now, gas.time_bin)
         if dm is not None and dm_mask is not None:
@@ -178,7 +178,7 @@ class Simulation:
             dm.time_bin[dm_mask] = common
         woken = np.zeros(len(gas), dtype=np.bool_)
         if self.timestep.limiter and self.timestep.individual:
-            # physics.md §7.4: (a) no active particle more than limiter_bins above a neighbour;
+            # theory.md §7.4: (a) no active particle more than limiter_bins above a neighbour;
             # (b) inactive neighbours far above an active particle are woken now.
             limit = self.timestep.limiter_bins
             limited = self.solver.limited_bins(gas, gas.time_bin, limit, gas_mask)
@@ -276,7 +276,7 @@ class Simulation:
                 self.gravity.compute(gas, dm, gas_grav, dm_active)
             # the hydro solver reorders the gas (all fields together): recompute its masks after
             if fast:
-                # physics.md §7.5 [choice]: hydro sees v + a_grav (t - t_grav - dt_grav/2), the velocity
+                # theory.md §7.5 [choice]: hydro sees v + a_grav (t - t_grav - dt_grav/2), the velocity
                 # without the impulse offset of the gravity kicks.
                 offset = self._fast_velocity_offset(t0, tick, t_new)
                 gas.velocities += offset
@@ -288,7 +288,7 @@ class Simulation:
             if fast:
                 gas_grav = gas.ti_begin_grav + step_ticks(gas.grav_bin) == ti_next
                 finish_step(gas, gas_active, gas.acceleration_hydro)
-                gravity_kick(gas, gas_grav, step_ticks(gas.grav_bin) * tick)  # closing kick, physics.md §7.5
+                gravity_kick(gas, gas_grav, step_ticks(gas.grav_bin) * tick)  # closing kick, theory.md §7.5
             else:
                 gas_grav = gas_active
                 finish_step(gas, gas_active)

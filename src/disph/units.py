@@ -8,7 +8,7 @@ problem (usually 1).  Cosmological runs use the *astrophysical* system
 * mass: 1 solar mass
 * time: 1 kpc / (km/s) = 0.97779 Gyr
 
-in which G = 4.3009e-6 kpc (km/s)^2 / Msun (physics.md §8.5), derived here from
+in which G = 4.3009e-6 kpc (km/s)^2 / Msun (theory.md §8.5), derived here from
 the CGS constants so that it is written down only once.
 """
 

@@ -31,7 +31,7 @@ def _clustered(n, rng):
 
 
 def test_tree_potential_matches_direct_sum():
-    # physics.md §6.2 expects ~1e-3 (median) for monopole BH; the simulation's quadrupole tree at
+    # theory.md §6.2 expects ~1e-3 (median) for monopole BH; the simulation's quadrupole tree at
     # theta = 0.5 must stay below 5e-4 median and 3e-3 worst case on a clustered set with two softenings.
     rng = np.random.default_rng(11)
     n = 6000
@@ -46,7 +46,7 @@ def test_tree_potential_matches_direct_sum():
 
 def test_potential_of_a_separate_source_set_matches_direct_sums():
     # the potential of removed members, used to update potentials during unbinding (targets massless in
-    # the tree); at theta = 0.7 a monopole tree has errors ~1e-3 typical, <1e-2 worst (physics.md §6.2 table)
+    # the tree); at theta = 0.7 a monopole tree has errors ~1e-3 typical, <1e-2 worst (theory.md §6.2 table)
     rng = np.random.default_rng(14)
     sources = _clustered(5000, rng)
     targets = rng.normal(scale=500.0, size=(3000, 3))
@@ -58,7 +58,7 @@ def test_potential_of_a_separate_source_set_matches_direct_sums():
 
 
 def test_direct_potential_of_two_particles_is_symmetrised_plummer():
-    # phi_1 = -G m_2 / sqrt(r^2 + eps_1^2 + eps_2^2) (physics.md §6.1): no factor 1/2, no self term
+    # phi_1 = -G m_2 / sqrt(r^2 + eps_1^2 + eps_2^2) (theory.md §6.1): no factor 1/2, no self term
     pos = np.array([[0.0, 0.0, 0.0], [30.0, 40.0, 0.0]])
     phi = direct_potential(pos, np.array([2e10, 3e10]), np.array([10.0**2, 20.0**2]))
     expected = -G / math.sqrt(50.0**2 + 10.0**2 + 20.0**2)

@@ -16,7 +16,7 @@ from disph.thermo import temperature
 
 def test_gather_density_on_a_lattice_is_exact_and_holds_128_neighbours():
     # Cubic lattice of spacing 10 kpc, m = 1e6: rho = 1e3 Msun/kpc^3.  The Wendland C4 sum over a
-    # lattice with H ~ 3.1 spacings reproduces the density to ~1e-3 (physics.md §1.3).
+    # lattice with H ~ 3.1 spacings reproduces the density to ~1e-3 (theory.md §1.3).
     g = np.arange(-12, 13) * 10.0
     pos = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
     rng = np.random.default_rng(1)
@@ -25,7 +25,7 @@ def test_gather_density_on_a_lattice_is_exact_and_holds_128_neighbours():
     assert np.all(np.abs(rho / 1e3 - 1.0) < 5e-3)
     inside = (np.linalg.norm(pos[None, :, :] - queries[:, None, :], axis=2) < support[:, None]).sum(axis=1)
     assert np.all(inside == 128)
-    assert np.median(support) == pytest.approx(3.126 * 10.0, rel=0.03)  # physics.md §1.3: H = 3.126 dx
+    assert np.median(support) == pytest.approx(3.126 * 10.0, rel=0.03)  # theory.md §1.3: H = 3.126 dx
 
 
 def test_nfw_dark_matter_profile_matches_shell_masses():

@@ -113,11 +113,11 @@ def test_snapshot_without_gas_gives_nan_gas_quantities_with_warning(tmp_path):
 
 
 def test_temperature_entropy_and_background_numbers():
-    # physics.md §8.6: T = 47.65 u for mu = 0.59; s = ln T - 2/3 ln rho_kpc - 13.8155.
+    # theory.md §8.6: T = 47.65 u for mu = 0.59; s = ln T - 2/3 ln rho_kpc - 13.8155.
     assert float(temperature(1.0)) == pytest.approx(47.65, rel=1e-3)
     assert float(entropy(1.0e7, 1.0e3)) == pytest.approx(math.log(1e7) - 2.0 / 3.0 * math.log(1e3) - 13.8155,
                                                           abs=1e-4)
-    # physics.md §8.5: rho_crit,0 = 69.38 Msun/kpc^3 for h = 0.5; t0 = 13.037 Gyr
+    # theory.md §8.5: rho_crit,0 = 69.38 Msun/kpc^3 for h = 0.5; t0 = 13.037 Gyr
     assert background_density(0.0) == pytest.approx(69.38, rel=1e-3)
     assert background_density(1.0) == pytest.approx(8 * 69.38, rel=1e-3)
     assert cosmic_time(0.0) * GYR_PER_TIME_UNIT == pytest.approx(13.037, rel=1e-3)

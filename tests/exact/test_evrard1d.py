@@ -1,4 +1,4 @@
-"""1D Lagrangian Evrard-collapse reference against physics.md §11.6."""
+"""1D Lagrangian Evrard-collapse reference against theory.md §11.6."""
 
 import numpy as np
 import pytest
@@ -17,13 +17,13 @@ def test_initial_energies(reference):
     ek, eth, epot = reference.kinetic_energy[0], reference.thermal_energy[0], reference.potential_energy[0]
     assert ek == 0.0
     assert eth == pytest.approx(0.05, rel=1e-12)
-    # Thin-shell discretisation of E_pot = -2/3 (physics.md §11.6): error O(1/N).
+    # Thin-shell discretisation of E_pot = -2/3 (theory.md §11.6): error O(1/N).
     assert epot == pytest.approx(-2.0 / 3.0, abs=1.0 / N_SHELLS)
 
 
 def test_reference_conserves_total_energy(reference):
     # Compatible staggered scheme, second order in dt: measured |dE/E| = 3.1e-5 at t = 3 for
-    # 1000 shells (1.1e-5 for 3000).  1e-4 is well inside physics.md's own 1 % drift.
+    # 1000 shells (1.1e-5 for 3000).  1e-4 is well inside theory.md's own 1 % drift.
     assert np.max(np.abs(reference.relative_energy_error)) < 1e-4
 
 
@@ -31,7 +31,7 @@ def test_energy_extrema(reference):
     t_kin, e_kin = reference.extremum("kinetic")
     t_th, e_th = reference.extremum("thermal")
     t_pot, e_pot = reference.extremum("potential")
-    # physics.md: E_kin max 0.452 at 0.88, E_th max 1.761 at 1.07, E_pot min -2.55 at 1.05 (3000 shells).
+    # theory.md: E_kin max 0.452 at 0.88, E_th max 1.761 at 1.07, E_pot min -2.55 at 1.05 (3000 shells).
     # 1000 shells give 0.4499 / 1.7582 / -2.5427 (3000: 0.4513 / 1.7615 / -2.5474; 6000: 0.4517 /
     # 1.7624 / -2.5486), so 1 % covers the resolution difference.
     assert e_kin == pytest.approx(0.452, rel=0.01)
@@ -40,7 +40,7 @@ def test_energy_extrema(reference):
     # Times are resolution-converged to < 0.001; the table gives two decimals (+-0.005) -> 0.01.
     assert t_kin == pytest.approx(0.88, abs=0.01)
     assert t_pot == pytest.approx(1.05, abs=0.01)
-    # Brief / physics.md pass criterion for E_th: peak time within +-0.1 of 1.07 (measured 1.0655).
+    # theory.md pass criterion for E_th: peak time within +-0.1 of 1.07 (measured 1.0655).
     assert abs(t_th - 1.07) < 0.1
     assert t_th == pytest.approx(1.07, abs=0.01)
 
@@ -63,7 +63,7 @@ def test_energy_table(reference):
     np.testing.assert_allclose(energies, ENERGY_TABLE, rtol=0.02)
 
 
-# physics.md §11.6 profile at t = 0.8: (r, rho, v, P).
+# theory.md §11.6 profile at t = 0.8: (r, rho, v, P).
 PROFILE_POINTS = [
     (0.02, 198.0, -0.018, 158.0),
     (0.05, 77.6, -0.052, 67.6),
@@ -97,7 +97,7 @@ def test_profile_at_t08(reference, radius, rho, v, pressure):
 def test_shock_position_at_t08(reference):
     profile = reference.profiles[0.8]
     k = int(np.argmin(np.diff(profile.v)))  # steepest velocity drop = the accretion shock
-    # physics.md: shock at r ~ 0.13-0.14 (measured 0.137-0.138 for 1000 shells, 0.1363 for 6000).
+    # theory.md: shock at r ~ 0.13-0.14 (measured 0.137-0.138 for 1000 shells, 0.1363 for 6000).
     assert 0.13 < profile.r[k] < 0.14
     assert np.all(profile.u > 0.0) and np.all(np.diff(profile.node_r) > 0.0)
 

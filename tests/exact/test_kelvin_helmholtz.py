@@ -1,4 +1,4 @@
-"""Linear KH growth rate of the McNally et al. (2012) profile (physics.md §11.3)."""
+"""Linear KH growth rate of the McNally et al. (2012) profile (theory.md §11.3)."""
 
 import numpy as np
 import pytest
@@ -11,14 +11,14 @@ K_SEED = 4.0 * np.pi
 @pytest.mark.parametrize("symmetry", ["odd", "even"])
 def test_compressible_growth_rate(symmetry):
     mode = kh_growth_rate(K_SEED, compressible=True, symmetry=symmetry)
-    # physics.md: 2.82 (an independent calculation quotes 2.83); measured 2.832 (odd, the seeded
+    # theory.md: 2.82 (an independent calculation quotes 2.83); measured 2.832 (odd, the seeded
     # symmetry) and 2.807 (even); the two differ by the weak coupling of the two layers.  Brief: +-0.02.
     assert mode.growth_rate == pytest.approx(2.82, abs=0.02)
 
 
 def test_incompressible_growth_rate():
     mode = kh_growth_rate(K_SEED, compressible=False)
-    # physics.md: 3.02 (finite-difference eigenproblem and shooting agree); measured 3.026.
+    # theory.md: 3.02 (finite-difference eigenproblem and shooting agree); measured 3.026.
     assert mode.growth_rate == pytest.approx(3.02, abs=0.02)
     # Mode travels with a speed between the two streams, pulled towards the denser (slower) one.
     assert -0.5 < mode.phase_speed < 0.0

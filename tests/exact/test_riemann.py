@@ -5,7 +5,7 @@ import pytest
 
 from disph.exact.riemann import sample_riemann, solve_riemann
 
-# physics.md §11.1: (rho_R, p_R, gamma) -> p*, v*, rho*_L, rho*_R, shock speed[, fan head, fan tail]
+# theory.md §11.1: (rho_R, p_R, gamma) -> p*, v*, rho*_L, rho*_R, shock speed[, fan head, fan tail]
 SOD_TABLE = [
     ((0.125, 0.1, 1.4), (0.30313, 0.92745, 0.42632, 0.26557, 1.75216, -1.18322, -0.07027)),
     ((0.125, 0.1, 5.0 / 3.0), (0.29395, 0.84119, 0.47969, 0.22981, 1.84447, -1.29099, -0.16940)),

@@ -5,7 +5,7 @@ import pytest
 
 from disph.exact.sedov import sedov_profile, sedov_shock_radius, sedov_solution, sedov_xi0
 
-# physics.md §11.2 (3D: Sedov 1959's 1.033 for gamma = 1.4; 1.15167 for 5/3).
+# theory.md §11.2 (3D: Sedov 1959's 1.033 for gamma = 1.4; 1.15167 for 5/3).
 XI0_TABLE = [(5.0 / 3.0, 3, 1.15167), (1.4, 3, 1.0328), (5.0 / 3.0, 2, 1.1538), (1.4, 2, 1.0040)]
 CASES = [(g, d) for g, d, _ in XI0_TABLE]
 

@@ -1,4 +1,4 @@
-"""Direct summation with the symmetrised Plummer softening (physics.md §6.1)."""
+"""Direct summation with the symmetrised Plummer softening (theory.md §6.1)."""
 
 import numpy as np
 
@@ -6,7 +6,7 @@ from disph.gravity import direct_accelerations, potential_energy
 
 
 def numpy_reference(x, m, eps, G):
-    """O(N^2) broadcasting evaluation of physics.md §6.1, self pairs excluded."""
+    """O(N^2) broadcasting evaluation of theory.md §6.1, self pairs excluded."""
     dx = x[:, None, :] - x[None, :, :]
     r2 = (dx**2).sum(-1) + eps[:, None] ** 2 + eps[None, :] ** 2
     inv = 1.0 / np.sqrt(r2)
@@ -17,7 +17,7 @@ def numpy_reference(x, m, eps, G):
 
 
 def test_two_bodies_unequal_softening_pair_formula():
-    # Exact pair: a_1 = -G m_2 r_12 / (r^2 + eps_1^2 + eps_2^2)^(3/2), no factor 1/2 (physics.md §6.1).
+    # Exact pair: a_1 = -G m_2 r_12 / (r^2 + eps_1^2 + eps_2^2)^(3/2), no factor 1/2 (theory.md §6.1).
     x = np.array([[0.0, 0.0, 0.0], [0.3, -0.4, 1.2]])
     m = np.array([2.0, 5.0])
     eps = np.array([0.05, 0.7])

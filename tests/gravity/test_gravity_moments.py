@@ -1,4 +1,4 @@
-"""Cell moments and the softened multipole expansion of one cell (physics.md §6.2)."""
+"""Cell moments and the softened multipole expansion of one cell (theory.md §6.2)."""
 
 import numpy as np
 

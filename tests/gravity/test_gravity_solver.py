@@ -30,7 +30,7 @@ def test_tree_gravity_fills_active_particles_of_both_species():
     got = np.concatenate([gas.acceleration_gravity[gas_active], dm.acceleration_gravity[dm_active]])
     got_pot = np.concatenate([gas.potential[gas_active], dm.potential[dm_active]])
     err = np.linalg.norm(got - ref, axis=1) / np.linalg.norm(ref, axis=1)
-    # Same acceptance as the per-particle walk of physics.md §6.2 (median 5e-4, 99 % 3e-3).
+    # Same acceptance as the per-particle walk of theory.md §6.2 (median 5e-4, 99 % 3e-3).
     assert np.median(err) < 5e-4 and np.percentile(err, 99) < 3e-3
     assert np.median(np.abs(got_pot / ref_pot - 1.0)) < 5e-5
 

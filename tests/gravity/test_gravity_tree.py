@@ -1,4 +1,4 @@
-"""Tree gravity against direct summation (physics.md §6.2).
+"""Tree gravity against direct summation (theory.md §6.2).
 
 Measured on these sets (N = 5e4 Plummer, N = 1e5 two-halo, two softening species, 2000 targets),
 relative force error |a_tree - a_direct| / |a_direct| at theta = 0.5:
@@ -13,7 +13,7 @@ relative force error |a_tree - a_direct| / |a_direct| at theta = 0.5:
 | two-halo | grouped | monopole | 3.8e-4 | 2.3e-3 |
 
 The thresholds below leave about 2x over those numbers (sampling noise of a 99th percentile from
-2000 targets, other platforms) and are never looser than the acceptance of physics.md §6.2
+2000 targets, other platforms) and are never looser than the acceptance of theory.md §6.2
 (median < 5e-4, 99 % < 3e-3 with quadrupoles; monopoles within ~4x).
 """
 
@@ -57,7 +57,7 @@ def test_quadrupole_accuracy_at_theta_half(trees, force_errors, name):
 @pytest.mark.parametrize("name", ["plummer", "two_halo"])
 def test_per_particle_walk_meets_the_acceptance_of_physics_md(trees, force_errors, name):
     err, _ = errors_at(trees[name], 0.5, force_errors, grouped=False)
-    # physics.md §6.2 acceptance for the plain per-particle criterion; measured 3.6e-4 / 1.7e-3.
+    # theory.md §6.2 acceptance for the plain per-particle criterion; measured 3.6e-4 / 1.7e-3.
     assert np.median(err) < 5e-4
     assert np.percentile(err, 99) < 3e-3
 

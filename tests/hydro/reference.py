@@ -1,4 +1,4 @@
-"""Slow O(N^2) NumPy reference of the SPH density and force equations (physics.md §2–5),
+"""Slow O(N^2) NumPy reference of the SPH density and force equations (theory.md §2–5),
 written independently of the engine's loops for comparison."""
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""Blob test (Agertz et al. 2007; physics.md §11.5), 2D variant at CI resolution: the
+"""Blob test (Agertz et al. 2007; theory.md §11.5), 2D variant at CI resolution: the
 cold-cloud mass fraction against time in units of t_KH for SSPH, SSPH + AC and DISPH.
 SSPH's surface tension at the cloud boundary keeps the cloud longest."""
 

@@ -1,4 +1,4 @@
-"""Artificial conductivity (paper Eq. 8-9; physics.md §5): the pair term is antisymmetric,
+"""Artificial conductivity (paper Eq. 8-9; theory.md §5): the pair term is antisymmetric,
 so it moves thermal energy between particles without creating any; the switch stays in
 [1e-5, alpha_max]; bad alpha_max values are refused."""
 
@@ -44,7 +44,7 @@ def test_conductivity_alone_sums_to_zero(scheme, dim, n):
     weighted = gas.masses * rate
     # Antisymmetric pair terms: the sum is round-off (measured <= 1.0e-16 of sum |m du/dt|).
     assert abs(weighted.sum()) < 1e-13 * np.abs(weighted).sum()
-    # heat flows from the hot half (x < 0.5, u ~ 3) to the cold half: physics.md §5 sign
+    # heat flows from the hot half (x < 0.5, u ~ 3) to the cold half: theory.md §5 sign
     hot = gas.positions[:, 0] < 0.5
     assert weighted[hot].sum() < 0.0 < weighted[~hot].sum()
 

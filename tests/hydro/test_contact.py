@@ -1,4 +1,4 @@
-"""1D composition contact (paper Appendix A; physics.md §11.8): mu = 1 inside
+"""1D composition contact (paper Appendix A; theory.md §11.8): mu = 1 inside
 0.25 <= x < 0.75, mu = 2 outside, P = T = 1.  DISPH keeps P and T flat; SSPH with
 artificial conductivity (alpha_AC,max = 1) flattens P by smoothing u, which breaks T
 (if mu is kept) or smears mu (if T is kept)."""
@@ -58,7 +58,7 @@ def test_disph_keeps_pressure_and_temperature_flat(contact_results):
     # Measured at t = 3: max |P - 1| = 0.060 on the particle next to each contact (the
     # kernel-sum error where the spacing halves: 0.058 at resolution 200 too), rms 0.012;
     # max |T - 1| = 0.019 (small adiabatic changes of u); no particle's "T kept" mu off by
-    # 10 %.  (physics.md §11.8 proposes 1e-2 on both: met farther than 0.04 (one support
+    # 10 %.  (theory.md §11.8 proposes 1e-2 on both: met farther than 0.04 (one support
     # radius of the mu = 1 gas) from the contacts, 0.009 and 0.003, not next to them.)
     assert r["p_max"] < 0.1
     assert r["p_rms"] < 0.025

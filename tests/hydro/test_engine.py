@@ -67,7 +67,7 @@ def test_disph_equals_ssph_for_uniform_u_and_equal_masses():
     rng = np.random.default_rng(6)
     b = compute(random_gas(1500, 3, rng, uniform_u=True), "disph", 3)
     assert np.array_equal(a.ids, b.ids)
-    # physics.md §3.2 "strong unit test": identical to round-off.
+    # theory.md §3.2 "strong unit test": identical to round-off.
     np.testing.assert_allclose(b.acceleration_hydro, a.acceleration_hydro, rtol=0,
                                atol=1e-11 * np.abs(a.acceleration_hydro).max())
     np.testing.assert_allclose(b.du_dt, a.du_dt, rtol=0, atol=1e-11 * np.abs(a.du_dt).max())

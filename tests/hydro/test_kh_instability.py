@@ -1,5 +1,5 @@
 """2D Kelvin-Helmholtz instability, McNally et al. (2012) smooth set-up with density
-contrast 2 (physics.md §11.3): growth rate of the seeded k = 4 pi mode against the
+contrast 2 (theory.md §11.3): growth rate of the seeded k = 4 pi mode against the
 linear theory of :mod:`disph.exact.kelvin_helmholtz`."""
 
 import numpy as np
@@ -14,7 +14,7 @@ from disph.simulation import Simulation
 pytestmark = pytest.mark.slow  # a physics run of a minute or more (see pyproject markers)
 
 RESOLUTION = 48  # particles per unit length in the light gas: 3458 equal-mass particles
-# 64 neighbours in 2D (physics.md §1.3 allows 32-50; Wendland C4 is pairing-stable at 64).
+# 64 neighbours in 2D (theory.md §1.3 allows 32-50; Wendland C4 is pairing-stable at 64).
 # Measured growth rates over 0.015 <= M <= 0.06 (reference 2.832):
 #   32 neighbours, 64^2: DISPH 1.98, SSPH 1.85 (the E0 noise of 32 neighbours swamps the 1 %
 #     seed; AV off changes nothing; DISPH at 128^2 still only 2.15);

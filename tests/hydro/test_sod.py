@@ -1,4 +1,4 @@
-"""3D Sod shock tube against the exact Riemann solution (physics.md §11.1)."""
+"""3D Sod shock tube against the exact Riemann solution (theory.md §11.1)."""
 
 import numpy as np
 import pytest

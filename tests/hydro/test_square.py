@@ -1,4 +1,4 @@
-"""2D hydrostatic square (Saitoh & Makino 2013; physics.md §11.4): DISPH keeps the
+"""2D hydrostatic square (Saitoh & Makino 2013; theory.md §11.4): DISPH keeps the
 contact in pressure equilibrium and the square's corners; SSPH does not."""
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""The viscosity switches the seed fixes (physics.md §4.1-4.3), against hand-computed cases.
+"""The viscosity switches the seed fixes (theory.md §4.1-4.3), against hand-computed cases.
 
 Morris & Monaghan (1997) alpha with the Rosswog et al. (2000) source, alpha in [0.1, 1], decay
 time tau = H / (2 x 0.2 c), implicit update; Balsara (1995) limiter; Monaghan (1997) pair term.

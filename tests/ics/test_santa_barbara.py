@@ -1,4 +1,4 @@
-"""Santa Barbara IC generator (physics.md §8): statistics, constraint, Zel'dovich kinematics, sphere, split."""
+"""Santa Barbara IC generator (theory.md §8): statistics, constraint, Zel'dovich kinematics, sphere, split."""
 
 import math
 
@@ -79,7 +79,7 @@ def test_displacement_is_minus_gradient_inverse_of_density():
     grid = sb.zeldovich_displacements(field)
     kx, ky, kz = sb._wavevectors(32, BOX)
     divergence_k = sum(1j * k * np.fft.rfftn(grid.displacement[a]) for a, k in enumerate((kx, ky, kz)))
-    # delta = -div psi (physics.md §8.3), up to FFT round-off
+    # delta = -div psi (theory.md §8.3), up to FFT round-off
     scale = np.abs(field.fourier).max()
     assert np.max(np.abs(divergence_k + field.fourier)) < 1e-10 * scale
 
@@ -98,7 +98,7 @@ def test_velocities_follow_displacements(ics32):
         peculiar = velocities - hubble * positions
         # growing mode in EdS: v_pec = a dD/dt psi = H(a) * (a D psi); exact up to round-off
         assert np.max(np.abs(peculiar - hubble * displacement)) < 1e-9 * np.abs(velocities).max()
-    # rms comoving displacement ~0.2 Mpc at z = 63 (physics.md §8.3); long waves dominate, 40 % margin
+    # rms comoving displacement ~0.2 Mpc at z = 63 (theory.md §8.3); long waves dominate, 40 % margin
     rms_comoving = np.sqrt(np.mean(np.sum(displacement**2, axis=1))) / (1000.0 * a)
     assert 0.12 < rms_comoving < 0.3
 
@@ -128,7 +128,7 @@ def test_sphere_count_and_mass(ics32):
     # lattice points in a sphere of radius 16 spacings deviate from the volume by ~0.5 %
     assert ics32.n_dm == ics32.n_gas
     assert abs(ics32.n_dm / expected - 1.0) < 0.01
-    # physics.md §8.4 masses at 128^3: 7.81e9 (DM) and 8.67e8 (gas) Msun; scale by (32/128)^3
+    # theory.md §8.4 masses at 128^3: 7.81e9 (DM) and 8.67e8 (gas) Msun; scale by (32/128)^3
     assert math.isclose(ics32.dm_masses[0] * (32 / 128) ** 3, 7.81e9, rel_tol=1e-3)
     assert math.isclose(ics32.gas_masses[0] * (32 / 128) ** 3, 8.67e8, rel_tol=1e-3)
     np.testing.assert_allclose(ics32.gas_masses / ics32.dm_masses, 0.1 / 0.9, rtol=1e-14)
@@ -211,7 +211,7 @@ def test_bad_parameters_are_rejected():
 
 
 def test_absolute_peak_overdensity_option():
-    # physics.md §8.1 quotes delta_G = 1.31 at z = 0 for "3 sigma" with the continuous-integral sigma (0.436)
+    # theory.md §8.1 quotes delta_G = 1.31 at z = 0 for "3 sigma" with the continuous-integral sigma (0.436)
     field = sb.constrain_peak(sb.gaussian_random_field(16, seed=8), peak_overdensity_z0=1.31)
     value, _ = sb.smoothed_overdensity(field, 10.0)
     assert abs(value - 1.31) < 1e-12

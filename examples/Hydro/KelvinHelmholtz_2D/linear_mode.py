@@ -12,7 +12,7 @@ perturbations proportional to exp(ikx):
 
 solved on a periodic grid in y (fourth-order centred differences, classical RK4) from
 v'(y, 0) = -iA (i.e. v_y = A sin kx), everything else zero.  With v_y = Re(v' e^{ikx}),
-the McNally amplitude (physics.md §11.3) is M = |sum v' d| / sum d.
+the McNally amplitude (theory.md §11.3) is M = |sum v' d| / sum d.
 Run as a script to print M every 0.05 up to t = 2 (about 15 s).
 """
 

@@ -1,6 +1,6 @@
 """Self-bound clump finder (seed Appendix D, a SUBFIND-like excursion-set sweep) and clump diagnostics.
 
-Steps (physics.md §9.4), for all particles within a radius (R200) of the centre:
+Steps (theory.md §9.4), for all particles within a radius (R200) of the centre:
 
 1. Densities per species from the 128 nearest particles of the same species
    (gas from gas, dark matter from dark matter, seed Eq. 4 with Wendland C4); these 128

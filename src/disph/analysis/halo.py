@@ -1,6 +1,6 @@
 """Cluster identification: lowest-energy centre, R200, M200, gas fraction, density centre.
 
-Seed §3.3–3.4, physics.md §9.1–9.2.  Units: kpc, Msun, km/s.
+Seed §3.3–3.4, theory.md §9.1–9.2.  Units: kpc, Msun, km/s.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ plane perpendicular to ``axis``:
 
 * ``slice`` — at every pixel centre x in the plane through the centre, the gather
   estimate of seed Eq. 4, rho(x) = sum_j m_j W(|x - x_j|, H_x), with H_x holding
-  the 128 nearest gas particles (physics.md §9.5); temperature and entropy are the
+  the 128 nearest gas particles (theory.md §9.5); temperature and entropy are the
   kernel-weighted means sum m_j T_j W / sum m_j W; pressure is
   (gamma - 1) sum_j m_j u_j W (Msun kpc^-3 (km/s)^2).
 * ``projection`` — line-of-sight integrals over |dz| < R: every particle spreads its

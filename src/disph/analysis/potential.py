@@ -1,6 +1,6 @@
 """Softened gravitational potentials for analysis (centre finding, unbinding), from :mod:`disph.gravity`.
 
-Pair potential: the symmetrised Plummer form of physics.md §6.1,
+Pair potential: the symmetrised Plummer form of theory.md §6.1,
 phi_ij = -G m_j / sqrt(r_ij^2 + eps_i^2 + eps_j^2), with no self term.  The analysis takes the
 per-particle squared softenings eps_i^2 (from the snapshot's Softenings, see
 :func:`particle_softening_squared`); the simulation's own evaluators do the sums:
@@ -115,7 +115,7 @@ def potential_from_sources(source_positions, source_masses, source_eps2, target_
 
 def lowest_energy_particle(positions, velocities, masses, eps2, theta: float = 0.7, max_refine: int = 512,
                            gravitational_constant: float = GRAVITATIONAL_CONSTANT):
-    """Index of the particle with the lowest specific energy 1/2 |v|^2 + phi (physics.md §9.1).
+    """Index of the particle with the lowest specific energy 1/2 |v|^2 + phi (theory.md §9.1).
 
     The tree potential (opening angle ``theta``) is evaluated at every particle; every particle
     whose energy lies within twice the tree's error bound (TREE_POTENTIAL_TOLERANCE times the
@@ -140,7 +140,7 @@ def lowest_energy_particle(positions, velocities, masses, eps2, theta: float = 0
 
 
 # ----------------------------------------------------------------------------------------------
-# Iterative unbinding (seed Appendix D; physics.md §9.4 step 3)
+# Iterative unbinding (seed Appendix D; theory.md §9.4 step 3)
 # ----------------------------------------------------------------------------------------------
 
 

@@ -203,7 +203,7 @@ def entropy_core_from_arrays(radii: np.ndarray, entropies: np.ndarray, r200: flo
 
 
 def entropy_core(snap, centre, r200: float, bins=None) -> EntropyCore:
-    """Entropy-core radius and mean core entropy (seed Appendix C, Eq. C1; physics.md §9.3).
+    """Entropy-core radius and mean core entropy (seed Appendix C, Eq. C1; theory.md §9.3).
 
     1. mean entropy profile s̄(R_d) in 15 log bins (10 kpc – 10 Mpc) about ``centre``;
     2. keep gas with |s - s̄(R_d)| <= 0.5 and R_d < R200 (rejects cold clumps);

@@ -1,7 +1,7 @@
-"""Published Santa Barbara cluster values to compare with (physics.md §10).
+"""Published Santa Barbara cluster values to compare with (theory.md §10).
 
 Each entry: source, scheme, quantity, value (with low/high where a range is quoted),
-unit, redshift and a confidence note carried over from physics.md ([seed], [recalled],
+unit, redshift and a confidence note carried over from theory.md ([seed], [recalled],
 [derived]).  Our initial conditions are a new realisation with the same statistics,
 so only these statistics can be compared, not the merger history.
 """

@@ -1,5 +1,5 @@
 """Comparison report over runs: figures in the style of the seed's Figs. 1–9, 12, 15, 16, 24, 25
-and a machine-readable summary (JSON and CSV) beside the reference values of physics.md §10.
+and a machine-readable summary (JSON and CSV) beside the reference values of theory.md §10.
 
 A run directory holds ``snapshot_*.hdf5`` files.  Every snapshot gets the cluster
 (centre, R200, M200, gas fraction), profiles and entropy core; the clump finder runs

@@ -1,7 +1,7 @@
 """Gather SPH estimates with a fixed neighbour number, for analysis only.
 
 The seed paper's densities (Eq. 4) use the Wendland C4 kernel with 128 ± 8
-neighbours (physics.md §1.4, §9.2).  Here the support radius of a point is put
+neighbours (theory.md §1.4, §9.2).  Here the support radius of a point is put
 half-way between its 128th and 129th nearest source (the point itself counts when
 it is a source), so that exactly 128 sources lie inside: always within 128 ± 8
 and deterministic.  Neighbours come from :class:`scipy.spatial.cKDTree`; the

@@ -1,6 +1,6 @@
 """Reference (exact or semi-analytic) solutions for the verification problems.
 
-* :mod:`~disph.exact.riemann` — exact ideal-gas Riemann solver (Sod tubes, physics.md §11.1);
+* :mod:`~disph.exact.riemann` — exact ideal-gas Riemann solver (Sod tubes, theory.md §11.1);
 * :mod:`~disph.exact.sedov` — Sedov–Taylor blast wave, 2D and 3D (§11.2);
 * :mod:`~disph.exact.kelvin_helmholtz` — linear KH growth rate of the McNally profile (§11.3);
 * :mod:`~disph.exact.evrard1d` — 1D Lagrangian reference run of the Evrard collapse (§11.6).

@@ -1,6 +1,6 @@
 """1D spherical Lagrangian reference solution of the Evrard (1988) collapse.
 
-Problem (physics.md §11.6; Evrard 1988): a gas sphere of mass :math:`M = 1`
+Problem (theory.md §11.6; Evrard 1988): a gas sphere of mass :math:`M = 1`
 and radius :math:`R = 1` with :math:`G = 1`, density
 :math:`\\rho(r) = M/(2\\pi R^2 r)` (so :math:`M(<r) = M r^2/R^2`), specific
 internal energy :math:`u_0 = 0.05\\,GM/R`, at rest, :math:`\\gamma = 5/3`,
@@ -41,7 +41,7 @@ Method: the classical staggered Lagrangian scheme of von Neumann & Richtmyer
 
 Energies reported: :math:`E_{kin} = \\sum_i m_i v_i^2/2`,
 :math:`E_{th} = \\sum_k \\Delta m\\,u_k` and :math:`E_{pot} = W`.
-With 1000–3000 shells this reproduces the reference numbers of physics.md §11.6 to
+With 1000–3000 shells this reproduces the reference numbers of theory.md §11.6 to
 better than 1–2 % (see tests/exact/test_evrard1d.py).
 """
 

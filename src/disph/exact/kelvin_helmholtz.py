@@ -1,6 +1,6 @@
 """Linear growth rate of the Kelvin–Helmholtz instability for smooth shear layers.
 
-Set-up of McNally, Lyra & Passy (2012) (physics.md §11.3): a periodic unit box,
+Set-up of McNally, Lyra & Passy (2012) (theory.md §11.3): a periodic unit box,
 uniform pressure :math:`P_0 = 2.5`, :math:`\\gamma = 5/3`, and the smoothed
 density / velocity profile :func:`mcnally_profile` with two shear layers of
 width :math:`L = 0.025` at :math:`y = 1/4` and :math:`y = 3/4`.
@@ -32,7 +32,7 @@ shooting: integrate from both ends to the layer centre :math:`y = 1/4` and
 zero the Wronskian :math:`p_a p_b' - p_a' p_b` there by a complex secant
 (Newton) iteration on :math:`\\omega`.
 
-physics.md §11.3 quotes :math:`\\sigma = 2.82` (compressible) and 3.02
+theory.md §11.3 quotes :math:`\\sigma = 2.82` (compressible) and 3.02
 (incompressible) for :math:`k = 4\\pi`.  Units: box length 1, the profile's
 velocities and pressure as given (dimensionless).
 """
@@ -93,7 +93,7 @@ def mcnally_profile(
     vx = np.empty_like(y)
     drho = np.empty_like(y)
     dvx = np.empty_like(y)
-    # physics.md §11.3 table; each quarter is one exponential tail.
+    # theory.md §11.3 table; each quarter is one exponential tail.
     quarters = (
         (y < 0.25, +1.0, 0.25, params.rho_1, params.velocity_1, -1.0),
         ((y >= 0.25) & (y < 0.5), -1.0, 0.25, params.rho_2, params.velocity_2, +1.0),

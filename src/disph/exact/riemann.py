@@ -29,7 +29,7 @@ bisection takes over if it does not.
 
 The problem is scale free: all quantities are in whatever consistent
 (dimensionless) units the caller uses.  Used for the Sod tubes of
-physics.md §11.1.
+theory.md §11.1.
 """
 
 from __future__ import annotations

@@ -38,7 +38,7 @@ below the last integration point.  Energy conservation fixes
 
 :math:`S_2 = 2\\pi`, :math:`S_3 = 4\\pi` (the direct ODE route of Sedov 1959;
 Kamm & Timmes 2007 give the equivalent closed form).  Reference values in
-physics.md §11.2.  Units: any consistent set (the problem is scale free).
+theory.md §11.2.  Units: any consistent set (the problem is scale free).
 """
 
 from __future__ import annotations

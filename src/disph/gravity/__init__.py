@@ -8,9 +8,9 @@ Typical use, every step::
 
 Units: any consistent set (length, mass, time), with G given in them; accelerations are
 length/time^2 and potentials length^2/time^2.  Softenings are Plummer lengths eps_i, combined
-per pair as eps_i^2 + eps_j^2 (physics.md §6.1).  The potential excludes the self term.
+per pair as eps_i^2 + eps_j^2 (theory.md §6.1).  The potential excludes the self term.
 
-Choices beyond physics.md §6.2, all keeping its criterion (l/d < theta from the centre of mass,
+Choices beyond theory.md §6.2, all keeping its criterion (l/d < theta from the centre of mass,
 10 %-enlarged containment guard, softening criterion) as the floor:
 * targets are walked in groups (tree nodes of <= 256 particles, distance taken to the tight box
   of the group's active targets), so each target's list is a refinement of its own walk's;

@@ -1,5 +1,5 @@
 """Direct O(N * N_targets) summation with the symmetrised Plummer potential: the reference
-against which the tree is tested (physics.md §6.1).
+against which the tree is tested (theory.md §6.1).
 
     phi_i = -G sum_{j != i} m_j / sqrt(r_ij^2 + eps_i^2 + eps_j^2)
     a_i   = -G sum_{j != i} m_j r_ij / (r_ij^2 + eps_i^2 + eps_j^2)^(3/2)
@@ -65,7 +65,7 @@ def direct_accelerations(positions, masses, softening, G: float = 1.0, targets=N
     positions : (N, 3) array, length units.
     masses : (N,) array, mass units (>= 0).
     softening : scalar or (N,) array of Plummer softenings eps_i (> 0), length units; the pair
-        softening is eps_i^2 + eps_j^2 (symmetrised Plummer, physics.md §6.1).
+        softening is eps_i^2 + eps_j^2 (symmetrised Plummer, theory.md §6.1).
     G : gravitational constant in the same units.
     targets : None (all particles), an index array or an (N,) bool mask of the particles whose
         acceleration is wanted.
@@ -95,7 +95,7 @@ def direct_accelerations(positions, masses, softening, G: float = 1.0, targets=N
 
 
 def potential_energy(masses, potential) -> float:
-    """Total potential energy E_pot = 1/2 sum_i m_i phi_i [mass length^2 / time^2] (physics.md §6.1),
+    """Total potential energy E_pot = 1/2 sum_i m_i phi_i [mass length^2 / time^2] (theory.md §6.1),
     from per-particle potentials that exclude the self term."""
     masses = np.asarray(masses, dtype=np.float64)
     potential = np.asarray(potential, dtype=np.float64)

@@ -1,4 +1,4 @@
-"""Multipole moments of the octree cells for tree gravity (physics.md §6.2).
+"""Multipole moments of the octree cells for tree gravity (theory.md §6.2).
 
 Each cell carries its mass M, centre of mass x_c, the mass-weighted mean squared
 softening <eps^2> = sum m_j eps_j^2 / M (which cancels the first-order softening

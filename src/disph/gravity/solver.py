@@ -27,7 +27,7 @@ def _species_arrays(name, species):
 
 @dataclass
 class TreeGravity:
-    """Barnes–Hut gravity (physics.md §6) of gas + DM with the symmetrised Plummer softening.
+    """Barnes–Hut gravity (theory.md §6) of gas + DM with the symmetrised Plummer softening.
 
     ``G``: gravitational constant in run units; ``theta``: opening angle; ``quadrupole``: use
     second moments; ``leaf_size`` / ``group_size``: tree leaves and walk groups (particles).

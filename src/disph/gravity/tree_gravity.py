@@ -1,5 +1,5 @@
 """Tree gravity: building the tree with its moments and walking it for the active particles
-(physics.md §6.2); see :mod:`disph.gravity` for the choices made."""
+(theory.md §6.2); see :mod:`disph.gravity` for the choices made."""
 
 from __future__ import annotations
 
@@ -116,13 +116,13 @@ def tree_accelerations(
     G : gravitational constant in the caller's units.
     quadrupole : include the second moment of accepted cells (else monopole only).
     compute_potential : also return the potential (it is computed in the same pass anyway).
-    theta_softening : open a cell if (eps_max^2 - eps_min^2)^(1/2) / d exceeds this (physics.md §6.2).
+    theta_softening : open a cell if (eps_max^2 - eps_min^2)^(1/2) / d exceeds this (theory.md §6.2).
     grouped : walk once per small tree node (<= ``group_size`` particles) for all its targets,
         judging cells against the targets' bounding box (fast for many targets); False walks
         once per target.
     group_size : see ``grouped``.
     com_offset : use d > l/theta + |x_com - x_centre| (Barnes 1994) instead of d > l/theta; more
-        accurate and slower at a given theta.  The default is the plain criterion of physics.md §6.2.
+        accurate and slower at a given theta.  The default is the plain criterion of theory.md §6.2.
 
     The tree and moments must describe these positions (rebuild or recompute after a drift).
 

@@ -1,4 +1,4 @@
-"""Grouped Barnes–Hut tree walk with the symmetrised Plummer softening (physics.md §6.1–6.2).
+"""Grouped Barnes–Hut tree walk with the symmetrised Plummer softening (theory.md §6.1–6.2).
 
 One traversal per *group* of targets (Makino 1991b "tree with GRAPE"): a group is the set of
 targets inside one small tree node, and the opening criterion is evaluated against the tight
@@ -18,7 +18,7 @@ import numpy as np
 
 # Columns of the packed per-node array used by the walk (one row = two cache lines).
 _NODE_COLUMNS = 16
-_BOX_ENLARGEMENT = 1.1  # physics.md §6.2: never accept a cell whose box, enlarged by 10 %, meets the targets
+_BOX_ENLARGEMENT = 1.1  # theory.md §6.2: never accept a cell whose box, enlarged by 10 %, meets the targets
 
 
 @nb.njit(cache=True, parallel=True)
@@ -49,7 +49,7 @@ def pack_nodes(tree, moments, theta: float, theta_softening: float, com_offset: 
 
     A cell is accepted by targets at distance d (from its centre of mass) when d^2 exceeds column 11:
     d > l / theta (Barnes & Hut; with ``com_offset`` d > l / theta + |x_com - x_centre|, Barnes 1994)
-    and d > (eps_max^2 - eps_min^2)^(1/2) / theta_softening (physics.md §6.2).
+    and d > (eps_max^2 - eps_min^2)^(1/2) / theta_softening (theory.md §6.2).
     """
     packed = np.empty((tree.num_nodes, _NODE_COLUMNS))
     _pack_nodes(moments.centre_of_mass, moments.mass, moments.eps2_mean, moments.eps2_min, moments.eps2_max,
@@ -131,7 +131,7 @@ def _fast_inverse_sqrt(r2):
 
 @nb.njit(inline="always", fastmath={"nnan", "ninf", "nsz", "arcp", "afn", "contract"}, error_model="numpy")
 def _particle_term(dx, dy, dz, rinv, m):
-    """Symmetrised Plummer pair term (physics.md §6.1), G omitted: (a_x, a_y, a_z, phi)."""
+    """Symmetrised Plummer pair term (theory.md §6.1), G omitted: (a_x, a_y, a_z, phi)."""
     mr = m * rinv
     mr3 = mr * rinv * rinv
     return -mr3 * dx, -mr3 * dy, -mr3 * dz, -mr
@@ -139,7 +139,7 @@ def _particle_term(dx, dy, dz, rinv, m):
 
 @nb.njit(inline="always", fastmath={"nnan", "ninf", "nsz", "arcp", "afn", "contract"}, error_model="numpy")
 def _quadrupole_term(dx, dy, dz, rinv, m, txx, txy, txz, tyy, tyz, tzz, tau):
-    """Cell term of physics.md §6.2, G omitted: (a_x, a_y, a_z, phi).
+    """Cell term of theory.md §6.2, G omitted: (a_x, a_y, a_z, phi).
 
     With R^2 = d^2 + eps_i^2 + <eps^2>, T = 3 S (S the raw second moment) and tau = tr(S) * 3/2:
     phi = -[M/R + (d.T.d / (2 R^2) - tau / 3) / R^3],

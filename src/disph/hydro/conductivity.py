@@ -1,4 +1,4 @@
-"""Artificial conductivity (paper Eq. 8–9; physics.md §5), a hook any scheme can switch on.
+"""Artificial conductivity (paper Eq. 8–9; theory.md §5), a hook any scheme can switch on.
 
 (du_i/dt)_AC = sum_j m_j [prefactor alpha_i alpha_j / (alpha_i + alpha_j)] v_sig,u / rho_ij
                (u_i - u_j) r_hat . grad_bar W_ij,   v_sig,u = sqrt(|P_i - P_j| / rho_ij),
@@ -20,7 +20,7 @@ ALPHA_FLOOR = 1.0e-5
 @dataclass(frozen=True)
 class ConductivityParams:
     """``enabled``: switch AC on; ``alpha_max``: the paper's alpha_AC,max (0.01 ... 5);
-    ``prefactor``: the literal 4 of Eq. 8 (physics.md §5)."""
+    ``prefactor``: the literal 4 of Eq. 8 (theory.md §5)."""
 
     enabled: bool = False
     alpha_max: float = 1.0

@@ -1,4 +1,4 @@
-"""The SPH neighbour loops, generic over the hydro scheme (physics.md §2–5).
+"""The SPH neighbour loops, generic over the hydro scheme (theory.md §2–5).
 
 Two loops, both gathers over the leaf interaction lists of :mod:`disph.tree`,
 ``prange`` over leaves, writing only particle i (no races, no atomics):
@@ -54,7 +54,7 @@ _LOOP_CACHE: dict = {}
 @nb.njit(cache=True, parallel=True)
 def _predict_inactive(sid, dim, gamma, active, time, div_v, density_time, density_ref, h_ref, state_ref, u_ref, u,
                       density, h, state, pressure, density_scheme, soundspeed):
-    """Drift the hydro state of inactive particles to ``time`` (physics.md §7.1): rho and H
+    """Drift the hydro state of inactive particles to ``time`` (theory.md §7.1): rho and H
     follow div v (d ln rho/dt = -div v, H ~ rho^(-1/D)), the scheme state follows rho and
     the predicted u.  Active particles get only the predicted H, as the first guess of the
     smoothing-length solve (most then need no iteration, e.g. in a Hubble flow)."""
@@ -158,7 +158,7 @@ def _make_density_loop(sid, kid, dim, periodic, use_balsara):
                 hd2 = hd1 * hinv
                 rho_i *= hd
                 n_i *= hd
-                drho_dh = -drho * hd1  # physics.md §2: d rho/dH = -(1/H^(D+1)) sum m_j [D w + q w']
+                drho_dh = -drho * hd1  # theory.md §2: d rho/dH = -(1/H^(D+1)) sum m_j [D w + q w']
                 dn_dh = -dn * hd1
                 rho[i] = rho_i
                 number_density[i] = n_i
@@ -225,7 +225,7 @@ def _make_force_loop(sid, kid, dim, periodic, use_conductivity):
                 ay = 0.0
                 az = 0.0
                 dudt = 0.0
-                vsig_max = 2.0 * c_i  # physics.md §4.4
+                vsig_max = 2.0 * c_i  # theory.md §4.4
                 xi0 = x[i, 0] - centre[0]
                 xi1 = x[i, 1] - centre[1]
                 xi2 = x[i, 2] - centre[2]
@@ -266,7 +266,7 @@ def _make_force_loop(sid, kid, dim, periodic, use_conductivity):
                     az -= scalar * dx[2]
                     dudt += m_j * (coef_a * g_i + 0.5 * visc * g_bar) * vdotr
                     if use_conductivity:
-                        # physics.md §5: r_hat . grad_bar W = g_bar r
+                        # theory.md §5: r_hat . grad_bar W = g_bar r
                         dudt += m_j * conductivity_pair(alpha_cond[i], alpha_cond[j], pressure[i], pressure[j],
                                                         rho[i], rho[j], u[i], u[j], cond_prefactor) * g_bar * r
                     vs = c_i + c_j - beta * min(w_ij, 0.0)
@@ -416,7 +416,7 @@ class HydroSolver:
         """``min(time_bin_i, limit + min_j time_bin_j)`` over each flagged particle's neighbours j
         (r < max(H_i, H_j)); unflagged particles keep ``time_bin``.
 
-        The time-step limiter (physics.md §7.4): no particle's step may exceed 2^limit times a
+        The time-step limiter (theory.md §7.4): no particle's step may exceed 2^limit times a
         neighbour's.  Valid right after :meth:`compute`, before particles move (it reuses that
         call's tree and interaction lists).
         """
@@ -472,7 +472,7 @@ class HydroSolver:
             solve_smoothing_lengths(tree, gas.positions, h, cfg.neighbours, unset)
         offsets, nodes = self._lists(tree, h, active)
         self._run_density(tree, offsets, nodes, gas, active)
-        # physics.md §1.4–1.5: only particles whose support misses the neighbour target go
+        # theory.md §1.4–1.5: only particles whose support misses the neighbour target go
         # through the solver; the density loop above already counted their neighbours.
         unconverged = active & ~self._converged(gas)
         if unconverged.any():

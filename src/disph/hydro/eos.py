@@ -1,4 +1,4 @@
-"""Ideal-gas equation of state inside the hydro loops (physics.md §0, §8.6).
+"""Ideal-gas equation of state inside the hydro loops (theory.md §0, §8.6).
 
 P = (gamma - 1) rho u,  c = sqrt(gamma (gamma - 1) u).  Temperatures and the seed's
 entropy are computed outside the loops, in :mod:`disph.thermo`.

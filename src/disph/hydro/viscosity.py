@@ -1,4 +1,4 @@
-"""Artificial viscosity (physics.md §4): Monaghan (1997) signal-velocity form,
+"""Artificial viscosity (theory.md §4): Monaghan (1997) signal-velocity form,
 Morris & Monaghan (1997) time-dependent alpha with the Rosswog et al. (2000)
 source modification, Balsara (1995) shear limiter.
 
@@ -18,7 +18,7 @@ import numpy as np
 class ViscosityParams:
     """Artificial-viscosity settings.
 
-    ``alpha_min``/``alpha_max``: bounds of the Morris–Monaghan alpha (physics.md §4.2);
+    ``alpha_min``/``alpha_max``: bounds of the Morris–Monaghan alpha (theory.md §4.2);
     ``beta``: signal-velocity coefficient, v_sig = c_i + c_j - beta w_ij (§4.1);
     ``decay_constant`` C_tau in tau = H / (2 C_tau c) (§4.2);
     ``time_dependent``: evolve alpha (else alpha stays ``alpha_max``);
@@ -47,7 +47,7 @@ class ViscosityParams:
 
 @nb.njit(inline="always", cache=True)
 def viscosity_pair(w_ij, c_i, c_j, rho_i, rho_j, alpha_i, alpha_j, balsara_i, balsara_j, beta):
-    """Pi_ij of physics.md §4.1 (>= 0; zero for receding pairs).  ``w_ij = v_ij . r_ij / r_ij``."""
+    """Pi_ij of theory.md §4.1 (>= 0; zero for receding pairs).  ``w_ij = v_ij . r_ij / r_ij``."""
     w = min(w_ij, 0.0)  # branch-free: approaching pairs only (about half, so a branch mispredicts)
     v_sig = c_i + c_j - beta * w
     return -0.25 * (alpha_i + alpha_j) * v_sig * w / (0.5 * (rho_i + rho_j)) * 0.5 * (balsara_i + balsara_j)
@@ -55,7 +55,7 @@ def viscosity_pair(w_ij, c_i, c_j, rho_i, rho_j, alpha_i, alpha_j, balsara_i, ba
 
 @nb.njit(inline="always", cache=True)
 def balsara_factor(div_v, curl_v, c, h):
-    """F_i = |div v| / (|div v| + |curl v| + 1e-4 c / H) (physics.md §4.3)."""
+    """F_i = |div v| / (|div v| + |curl v| + 1e-4 c / H) (theory.md §4.3)."""
     a = abs(div_v)
     return a / (a + abs(curl_v) + 1.0e-4 * c / h)
 
@@ -67,7 +67,7 @@ def _update_alpha(alpha, div_v, c, h, dt, alpha_min, alpha_max, decay_constant, 
             continue
         tau = h[i] / (2.0 * decay_constant * c[i]) if c[i] > 0 else np.inf
         source = max(-div_v[i], 0.0)
-        # Implicit update of d alpha/dt = -(alpha - alpha_min)/tau + S (physics.md §4.2).
+        # Implicit update of d alpha/dt = -(alpha - alpha_min)/tau + S (theory.md §4.2).
         if rosswog:
             a = (alpha[i] + dt[i] * (alpha_min / tau + source * alpha_max)) / (1.0 + dt[i] * (1.0 / tau + source))
         else:

@@ -1,4 +1,4 @@
-"""Contact and instability test problems (physics.md §11.3, §11.5, §11.8), with the
+"""Contact and instability test problems (theory.md §11.3, §11.5, §11.8), with the
 diagnostics that define their outcome.
 
 Problems (each ``f(resolution, gamma=5/3, **options) -> Problem``, dimensionless units):
@@ -86,13 +86,13 @@ def _problem(*args, **kwargs) -> Problem:
 # -- diagnostics --------------------------------------------------------------------------------
 
 def temperature(internal_energy: np.ndarray, mean_molecular_weight: np.ndarray, gamma: float) -> np.ndarray:
-    """T = (gamma - 1) mu u in units with k_B / m_p = 1 (physics.md §11.8)."""
+    """T = (gamma - 1) mu u in units with k_B / m_p = 1 (theory.md §11.8)."""
     return thermo.temperature(internal_energy, mean_molecular_weight, gamma, units=None)
 
 
 def kh_mode_amplitude(positions: np.ndarray, velocities: np.ndarray, masses: np.ndarray, density: np.ndarray,
                       wavenumber: float = 4.0 * np.pi) -> float:
-    """McNally et al. (2012) amplitude M of the seeded KH mode (physics.md §11.3).
+    """McNally et al. (2012) amplitude M of the seeded KH mode (theory.md §11.3).
 
     d_i = exp(-k |y_i - 1/4|) for y_i < 1/2 and exp(-k |(1 - y_i) - 1/4|) otherwise;
     M = 2 sqrt((sum V s)^2 + (sum V c)^2) / sum V d with s = v_y sin(kx) d,
@@ -110,7 +110,7 @@ def kh_mode_amplitude(positions: np.ndarray, velocities: np.ndarray, masses: np.
 
 def growth_rate_fit(times: np.ndarray, amplitudes: np.ndarray, window: tuple[float, float] = (0.015, 0.06)) -> float:
     """Least-squares slope of ln M against t over the samples with M inside ``window``
-    (the linear phase, physics.md §11.3).  Returns nan if fewer than 3 samples qualify."""
+    (the linear phase, theory.md §11.3).  Returns nan if fewer than 3 samples qualify."""
     times = np.asarray(times, dtype=float)
     amplitudes = np.asarray(amplitudes, dtype=float)
     inside = (amplitudes >= window[0]) & (amplitudes <= window[1])
@@ -127,13 +127,13 @@ def growth_rate_fit(times: np.ndarray, amplitudes: np.ndarray, window: tuple[flo
 def cold_cloud_mass(masses: np.ndarray, density: np.ndarray, temperature_values: np.ndarray,
                     cloud_density: float, ambient_temperature: float, density_fraction: float = 0.64,
                     temperature_fraction: float = 0.9) -> float:
-    """Mass with rho > 0.64 rho_cl and T < 0.9 T_amb (Agertz et al. 2007; physics.md §11.5)."""
+    """Mass with rho > 0.64 rho_cl and T < 0.9 T_amb (Agertz et al. 2007; theory.md §11.5)."""
     cold = (density > density_fraction * cloud_density) \
         & (temperature_values < temperature_fraction * ambient_temperature)
     return float(np.sum(masses[cold]))
 
 
-# -- 1D composition contact (paper Appendix A; physics.md §11.8) ----------------------------------
+# -- 1D composition contact (paper Appendix A; theory.md §11.8) ----------------------------------
 
 def composition_contact(resolution: int = 100, gamma: float = 5.0 / 3.0, mu_inner: float = 1.0,
                         mu_outer: float = 2.0, pressure: float = 1.0, temperature_value: float = 1.0,
@@ -142,7 +142,7 @@ def composition_contact(resolution: int = 100, gamma: float = 5.0 / 3.0, mu_inne
 
     Box 0 <= x < 1; mu = ``mu_inner`` in 0.25 <= x < 0.75, ``mu_outer`` elsewhere;
     P = ``pressure``, T = ``temperature_value`` everywhere, so rho = mu P / T and
-    u = P / ((gamma - 1) rho) (k_B/m_p = 1, physics.md §11.8).  Equal-mass particles:
+    u = P / ((gamma - 1) rho) (k_B/m_p = 1, theory.md §11.8).  Equal-mass particles:
     ``resolution`` particles per unit length in the inner region, the outer spacing scaled
     by rho_inner / rho_outer (1/2 for the default).  ``t_end`` = 100 is about 100 sound
     crossings of the box (the paper's Fig. 20).
@@ -184,7 +184,7 @@ def composition_contact(resolution: int = 100, gamma: float = 5.0 / 3.0, mu_inne
     )
 
 
-# -- 2D Kelvin-Helmholtz (McNally et al. 2012; physics.md §11.3) ---------------------------------
+# -- 2D Kelvin-Helmholtz (McNally et al. 2012; theory.md §11.3) ---------------------------------
 
 def _cumulative_mass(params: McNallyParameters, samples: int = 200001):
     """Grid y in [0, 1/2] and M(y) = int_0^y rho dy' (trapezoid; profile smooth on this grid)."""
@@ -284,7 +284,7 @@ def kelvin_helmholtz(resolution: int = 64, gamma: float = 5.0 / 3.0, density_con
     )
 
 
-# -- blob test (Agertz et al. 2007; physics.md §11.5) -------------------------------------------
+# -- blob test (Agertz et al. 2007; theory.md §11.5) -------------------------------------------
 
 _BLOB_BOX = {2: (10.0, 30.0), 3: (10.0, 10.0, 30.0)}
 """Default wind tunnel in cloud radii (Agertz et al.: 2000 x 2000 x 6000 kpc for R = 197 kpc)."""
@@ -304,7 +304,7 @@ def blob(resolution: int = 2, gamma: float = 5.0 / 3.0, dim: int = 3, box: tuple
     ``resolution`` ambient lattice spacings per cloud radius, the cloud lattice finer by
     chi^(1/D).  ``box``: tunnel lengths in cloud radii (default 10 x 30 / 10 x 10 x 30).
     Time unit of the diagnostics: t_KH = 1.6 t_cc with t_cc = 2 R chi^(1/2) / v_wind
-    (physics.md §11.5); ``t_end_kh`` sets ``t_end`` in those units.  Set-ups with more than
+    (theory.md §11.5); ``t_end_kh`` sets ``t_end`` in those units.  Set-ups with more than
     ``max_particles`` ambient lattice sites are refused (resolution 2 gives 24k particles in
     3D, and the count grows as resolution^D).
     """

@@ -1,5 +1,5 @@
 """Idealised test problems: each returns a :class:`Problem` with gas particles in
-dimensionless units and the settings that define the test (physics.md §11)."""
+dimensionless units and the settings that define the test (theory.md §11)."""
 
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ class Problem:
 
 def sod_tube_3d(resolution: int = 32, gamma: float = 5.0 / 3.0, cross_section_cells: int = 10,
                 rho_right: float = 0.125, p_right: float = 0.1, t_end: float = 0.2) -> Problem:
-    """3D Sod shock tube in a periodic box [-1, 1) x [0, w)^2 (physics.md §11.1).
+    """3D Sod shock tube in a periodic box [-1, 1) x [0, w)^2 (theory.md §11.1).
 
     Left (x < 0): rho = 1, P = 1 on a lattice of spacing 1/resolution; right: rho_right,
     P = p_right with the spacing scaled by (1/rho_right)^(1/3) so that masses are equal.
@@ -66,7 +66,7 @@ def sod_tube_3d(resolution: int = 32, gamma: float = 5.0 / 3.0, cross_section_ce
 
 def hydrostatic_square(resolution: int = 32, gamma: float = 5.0 / 3.0, pressure: float = 2.5,
                        density_inner: float = 4.0, density_outer: float = 1.0, t_end: float = 2.0) -> Problem:
-    """2D hydrostatic square (Saitoh & Makino 2013; physics.md §11.4): a dense square of
+    """2D hydrostatic square (Saitoh & Makino 2013; theory.md §11.4): a dense square of
     side 1/2 at rest in pressure equilibrium in a periodic unit box, equal masses."""
     ratio = np.sqrt(density_inner / density_outer)
     n_inner = int(round(resolution * ratio / 2))
@@ -103,7 +103,7 @@ PROBLEMS = {"sod": sod_tube_3d, "square": hydrostatic_square, "pulse": sound_wav
 
 def sedov_3d(resolution: int = 32, gamma: float = 5.0 / 3.0, energy: float = 1.0, injection_particles: int = 64,
              t_end: float = 0.035) -> Problem:
-    """Sedov–Taylor point explosion (physics.md §11.2) in a periodic unit cube of density 1.
+    """Sedov–Taylor point explosion (theory.md §11.2) in a periodic unit cube of density 1.
 
     ``energy`` goes into the ``injection_particles`` nearest the centre (top hat);
     the ambient pressure is 1e-6 energy / volume.  At ``t_end`` = 0.035 the exact
@@ -128,7 +128,7 @@ PROBLEMS["sedov"] = sedov_3d
 
 def evrard_collapse(resolution: int = 20, gamma: float = 5.0 / 3.0, n_particles: int | None = None,
                     t_end: float = 3.0) -> Problem:
-    """Evrard (1988) adiabatic collapse (physics.md §11.6): G = M = R = 1, rho = 1/(2 pi r),
+    """Evrard (1988) adiabatic collapse (theory.md §11.6): G = M = R = 1, rho = 1/(2 pi r),
     u = 0.05, at rest; an open (vacuum) boundary.
 
     A cubic lattice of ``resolution`` points across the diameter (or the lattice whose

@@ -1,4 +1,4 @@
-"""Santa Barbara cluster initial conditions (physics.md §8; Frenk et al. 1999; Heitmann et al. 2005).
+"""Santa Barbara cluster initial conditions (theory.md §8; Frenk et al. 1999; Heitmann et al. 2005).
 
 Pipeline (each step is a public function, so tests and the degraded 128^3 set can reuse them):
 
@@ -11,7 +11,7 @@ Pipeline (each step is a public function, so tests and the degraded 128^3 set ca
    Gaussian of radius R_G = 10 Mpc has the requested value at the box centre, zero gradient and
    the mean curvature of such a peak there (a maximum).  The default delta_G(z=0) = 1.31 is
    2.35 sigma_G of the *box's* modes (sigma_G = 0.558), not 3 sigma; ``peak_height=3`` gives a
-   true 3 sigma peak (physics.md §8.1-8.2).  Defaults of the whole pipeline: :data:`SB_DEFAULTS`.
+   true 3 sigma peak (theory.md §8.1-8.2).  Defaults of the whole pipeline: :data:`SB_DEFAULTS`.
 3. :func:`zeldovich_displacements` - psi_k = i k delta_k / k^2 (so delta = -div psi).
 4. :func:`degrade_by_block_average` - optional 2x2x2 block averaging (256^3 -> 128^3 as in the seed).
 5. :func:`ics_from_zeldovich_grid` - Zel'dovich positions and growing-mode velocities at z_start,
@@ -21,11 +21,11 @@ Pipeline (each step is a public function, so tests and the degraded 128^3 set ca
 Conventions:
 
 * Fourier arrays are NumPy ``rfftn`` of the real-space field on the lattice x_i = i L/N, so the
-  physics-normalised coefficients of physics.md §8.2 are delta_k = F / N^3 with
+  physics-normalised coefficients of theory.md §8.2 are delta_k = F / N^3 with
   <|delta_k|^2> = P(k) / L^3.  Modes with k = 0 and the Nyquist planes are set to zero (the
   displacement i k delta / k^2 has no real Nyquist counterpart).
 * The output coordinates are **physical kpc centred on the sphere centre**, velocities physical
-  km/s = H(a) r + peculiar (physics.md §8.3), masses Msun.  Cosmic time is EdS, in internal
+  km/s = H(a) r + peculiar (theory.md §8.3), masses Msun.  Cosmic time is EdS, in internal
   time units kpc/(km/s).
 * Particle IDs encode the Lagrangian lattice cell: DM id = 1 + (ix N + iy) N + iz, gas id = N^3 + DM id.
 """
@@ -316,7 +316,7 @@ def gaussian_random_field(
     h: float = DEFAULT_H,
     spectral_index: float = 1.0,
 ) -> DensityField:
-    """Unconstrained Gaussian realisation of the z = 0 linear overdensity (physics.md §8.2 step 1).
+    """Unconstrained Gaussian realisation of the z = 0 linear overdensity (theory.md §8.2 step 1).
 
     **Nested by construction (Fourier truncation).**  The white noise is defined mode by mode:
     delta_k = w(n) sqrt(P(k) / L^3) with w from :func:`mode_white_noise`, a hash of the seed and the
@@ -366,7 +366,7 @@ def smoothed_overdensity(
 
 
 def gaussian_sigma_of_box(field: DensityField, smoothing_radius_mpc: float) -> float:
-    """sigma_G^2 = sum over the box's active modes of P(k) W_G^2(k) / L^3 (physics.md §8.2 step 3)."""
+    """sigma_G^2 = sum over the box's active modes of P(k) W_G^2(k) / L^3 (theory.md §8.2 step 3)."""
     n, box = field.grid_size, field.box_mpc
     power = _power_on_grid(n, box, field.sigma8, field.gamma_shape, field.h, field.spectral_index)
     window = cosmology.gaussian_window(np.sqrt(_k_squared(n, box)), smoothing_radius_mpc)
@@ -398,7 +398,7 @@ def constrain_peak(
     peak_overdensity_z0: float | None = None,
     mean_curvature: bool | None = None,
 ) -> DensityField:
-    """Hoffman & Ribak (1991) constrained realisation of a peak of the Gaussian-smoothed field (physics.md §8.2).
+    """Hoffman & Ribak (1991) constrained realisation of a peak of the Gaussian-smoothed field (theory.md §8.2).
 
     Imposes delta_G(x0) = peak_height * sigma_G, with sigma_G the rms of the *box's* modes
     smoothed on ``smoothing_radius_mpc`` (``peak_overdensity_z0`` gives the z = 0 value directly),
@@ -499,7 +499,7 @@ def binned_power_spectrum(field: DensityField, bin_width_in_fundamental: float =
 
 
 def zeldovich_displacements(field: DensityField) -> ZeldovichGrid:
-    """psi(q) with psi_k = i k delta_k / k^2 (physics.md §8.3), comoving Mpc for D = 1."""
+    """psi(q) with psi_k = i k delta_k / k^2 (theory.md §8.3), comoving Mpc for D = 1."""
     n, box = field.grid_size, field.box_mpc
     kx, ky, kz = _wavevectors(n, box)
     k2 = kx**2 + ky**2 + kz**2
@@ -655,7 +655,7 @@ def default_softening(grid_size_effective: int) -> tuple[float, float]:
 def physical_from_comoving(offsets_mpc, peculiar_velocity_kms, scale_factor_value: float, h: float):
     """Comoving offsets from the centre [Mpc] and peculiar velocities [km/s] -> physical r [kpc], v [km/s].
 
-    r = a x and v = H(a) r + v_pec (physics.md §8.3, §8.4 step 2).
+    r = a x and v = H(a) r + v_pec (theory.md §8.3, §8.4 step 2).
     """
     r = KPC_PER_MPC * scale_factor_value * np.asarray(offsets_mpc, dtype=float)
     v = float(cosmology.hubble(scale_factor_value, h)) * r + np.asarray(peculiar_velocity_kms, dtype=float)
@@ -734,7 +734,7 @@ def ics_from_zeldovich_grid(
     softening_gas: float | None = None,
     seed: int | None = None,
 ) -> InitialConditions:
-    """Zel'dovich particles at z_start, spherical cut and gas/DM split (physics.md §8.3-8.4).
+    """Zel'dovich particles at z_start, spherical cut and gas/DM split (theory.md §8.3-8.4).
 
     Comoving x = q + D psi with D = a; peculiar velocity a H D psi; the sphere is cut on the
     displaced positions (minimum image about the box centre); output physical coordinates
@@ -846,7 +846,7 @@ def make_santa_barbara_ics(
     peak_overdensity_z0: float | None = SB_DEFAULTS.peak_overdensity_z0,
     mean_curvature: bool = SB_DEFAULTS.mean_curvature,
 ) -> InitialConditions:
-    """Santa Barbara cluster ICs (physics.md §8): constrained SCDM field, Zel'dovich, sphere, gas/DM split.
+    """Santa Barbara cluster ICs (theory.md §8): constrained SCDM field, Zel'dovich, sphere, gas/DM split.
 
     Defaults come from :data:`SB_DEFAULTS`.  ``grid_size`` is the lattice of the output particles;
     every grid size of one seed is the same field (Fourier truncation, :func:`gaussian_random_field`).

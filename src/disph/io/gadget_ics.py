@@ -1,6 +1,6 @@
 """GADGET/SWIFT cosmological ICs -> disph :class:`~disph.ics.santa_barbara.InitialConditions`.
 
-:func:`ics_from_gadget` sets up a run the way the seed paper did (physics.md §8.3-8.4):
+:func:`ics_from_gadget` sets up a run the way the seed paper did (theory.md §8.3-8.4):
 sphere cut about the box centre, physical coordinates with the Hubble flow, optional split
 of each DM particle into DM + gas.  The files are read by :mod:`disph.io.gadget`.
 

@@ -26,7 +26,7 @@ from disph.units import ASTRO_UNITS, UnitSystem
 from .snapshot_schema import GAS_FIELDS
 
 DEFAULT_MEAN_MOLECULAR_WEIGHT = constants.DEFAULT_MEAN_MOLECULAR_WEIGHT
-"""Fully ionised primordial gas (physics.md §8.6), used when a file gives no MeanMolecularWeights."""
+"""Fully ionised primordial gas (theory.md §8.6), used when a file gives no MeanMolecularWeights."""
 
 DEFAULT_KERNEL = "wendland_c4"
 """Kernel assumed when a file names none (and its gamma_K is then that of Wendland C4)."""

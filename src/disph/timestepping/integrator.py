@@ -1,4 +1,4 @@
-"""The paper's second-order scheme (Appendix B; physics.md §7.1) in predict–correct form.
+"""The paper's second-order scheme (Appendix B; theory.md §7.1) in predict–correct form.
 
 For a particle with step Delta t starting at t^n:
 
@@ -56,7 +56,7 @@ def drift(particles: ParticleSet, dt: float, time_new: float) -> None:
     if "internal_energy" in particles.arrays:
         u0 = particles.internal_energy_start
         u_pred = u0 + particles.du_dt_start * tau
-        # physics.md §7.1 [choice]: never let the predicted u fall below half the start value.
+        # theory.md §7.1 [choice]: never let the predicted u fall below half the start value.
         particles.internal_energy[:] = np.maximum(u_pred, 0.5 * u0)
 
 
@@ -74,5 +74,5 @@ def finish_step(particles: ParticleSet, active: np.ndarray, acceleration: np.nda
 
 
 def gravity_kick(particles: ParticleSet, active: np.ndarray, dt_grav: np.ndarray) -> None:
-    """Half kick v += a_grav dt_grav / 2 of the FAST scheme (physics.md §7.5 steps 1 and 3)."""
+    """Half kick v += a_grav dt_grav / 2 of the FAST scheme (theory.md §7.5 steps 1 and 3)."""
     particles.velocities[active] += 0.5 * particles.acceleration_gravity[active] * dt_grav[active, None]

@@ -1,4 +1,4 @@
-"""Integer timeline of power-of-two time-step bins (physics.md §7.3; design.md "Time").
+"""Integer timeline of power-of-two time-step bins (theory.md §7.3; design.md "Time").
 
 Time t = t_begin + ti * tick with ``tick = max_step / 2**MAX_BIN``.  A particle in
 bin b takes steps of 2**b ticks; its step [ti_begin, ti_begin + 2**b) always starts

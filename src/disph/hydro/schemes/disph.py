@@ -1,8 +1,8 @@
 """Density-independent SPH with grad-h terms (Saitoh & Makino 2013; Hopkins 2013
-pressure–energy form, grad-h variant A of physics.md §3.3).
+pressure–energy form, grad-h variant A of theory.md §3.3).
 
 Energy density q_i = sum_j m_j u_j W(r_ij, H_i) (paper Eq. 5), smoothed pressure
-P_i = (gamma - 1) q_i.  Force state: s0 = q_i, s1 = F_i (physics.md §3.3) with
+P_i = (gamma - 1) q_i.  Force state: s0 = q_i, s1 = F_i (theory.md §3.3) with
 f_ij = 1 - F_i / (m_j u_j).  Pair coefficients for the engine's generic equations:
 A_ij = (gamma-1) u_i u_j f_ij / q_i,  B_ij = (gamma-1) u_i u_j f_ji / q_j.
 """
@@ -28,7 +28,7 @@ def density_finish(a0, a1, rho, number_density, drho_dh, dn_dh, mass_i, u_i, h, 
     pressure = (gamma - 1.0) * q
     scale = h / (dim * number_density)
     denominator = 1.0 + scale * dn_dh
-    big_f = scale * dq_dh / denominator if denominator > 1.0e-4 else 0.0  # physics.md §3.3 guard
+    big_f = scale * dq_dh / denominator if denominator > 1.0e-4 else 0.0  # theory.md §3.3 guard
     return pressure, q / u_i, q, big_f
 
 

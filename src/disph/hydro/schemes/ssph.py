@@ -1,4 +1,4 @@
-"""Standard SPH with grad-h terms (Springel & Hernquist 2002; physics.md §2).
+"""Standard SPH with grad-h terms (Springel & Hernquist 2002; theory.md §2).
 
 Per-particle force state: s0 = f_i P_i / rho_i^2, with the grad-h factor
 f_i = [1 + H_i/(D rho_i) d rho_i/d H_i]^-1.  Pair coefficients for the engine's
@@ -23,7 +23,7 @@ def density_finish(a0, a1, rho, number_density, drho_dh, dn_dh, mass_i, u_i, h, 
     """Returns (pressure, scheme density, s0, s1); densities in mass/length^D."""
     pressure = (gamma - 1.0) * rho * u_i
     denominator = 1.0 + h / (dim * rho) * drho_dh
-    f = 1.0 / denominator if denominator > 1.0e-4 else 1.0  # guard as physics.md §3.3
+    f = 1.0 / denominator if denominator > 1.0e-4 else 1.0  # guard as theory.md §3.3
     return pressure, rho, f * pressure / (rho * rho), 0.0
 
 
