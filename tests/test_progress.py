@@ -37,7 +37,7 @@ def test_eta_within_two_of_the_truth_after_the_first_tenth(scheme):
 
 
 def test_cosmic_time_beats_redshift_as_a_progress_measure():
-    """The issue's complaint: at z = 4 a redshift bar reads 94 % though most of the work is to come."""
+    """At z = 4 a redshift bar reads 94 % though most of the work is to come."""
     times = np.array(HISTORY["disph"]["time"])
     walls = np.cumsum(HISTORY["disph"]["wall_seconds"])
     a = (times / times[-1]) ** (2.0 / 3.0)  # EdS

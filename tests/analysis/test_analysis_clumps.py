@@ -103,7 +103,7 @@ def test_finder_returns_bound_plummer_clumps_with_their_masses_and_drops_the_hot
             k = of_species[np.argmin(d)]
             assert d.min() < 0.5 * scale
             # true mass = all sampled particles of the clump; the bound set adds ~2 % of background
-            # inside it and may lose a few marginal members: 10 % (issue requirement)
+            # inside it and may lose a few marginal members: 10 % (the requirement)
             assert catalogue.mass[k] == pytest.approx(pairs * mass, rel=0.10)
             assert catalogue.gas_mass[k] == (catalogue.mass[k] if gas else 0.0)
             # mean velocity of the clump's own particles; ~2 % of hot background members (3000 km/s)

@@ -45,7 +45,7 @@ def test_projection_of_a_whole_slab_conserves_mass_exactly():
 
 def test_interior_surface_density_and_slice_density_of_a_uniform_slab():
     # Inside the slab (map radius 300 kpc < 500 - H), Sigma = rho * 2 * 150 kpc and the mass in the
-    # map is Sigma * (2 R)^2 within 1 % (issue requirement); the slice density is rho within 1 %.
+    # map is Sigma * (2 R)^2 within 1 % (the requirement); the slice density is rho within 1 %.
     snap = _slab()
     maps = make_maps(snap, np.zeros(3), 300.0, pixel_size=60.0, mask_outside=False)
     sigma = maps.images[("projection", "density")]

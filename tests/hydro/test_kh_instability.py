@@ -53,7 +53,7 @@ def test_disph_growth_rate_matches_linear_theory(kh_runs):
     reference = kh_growth_rate().growth_rate  # 2.832 for the McNally profile
     times, amplitudes = kh_runs["disph"]
     rate = growth_rate_fit(times, amplitudes)
-    # Measured 2.88 (+1.9 %) at 48^2 with 64 neighbours; the issue asks for 10 %.
+    # Measured 2.88 (+1.9 %) at 48^2 with 64 neighbours; the requirement is 10 %.
     assert abs(rate / reference - 1.0) < 0.10, rate
     # The whole curve, including the early dip while the seed sheds sound waves: measured
     # M(1) = 0.0456, 6 % below linear theory.

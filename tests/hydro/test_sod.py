@@ -55,7 +55,7 @@ def test_sod_l1_errors_small_and_converging(sod_results, scheme):
 
 def test_a_run_without_smoothing_lengths_equals_the_run_given_them():
     """ICs without H: the first solve gives the H that a run given them keeps, and the two
-    runs agree bitwise (issue: smoothing lengths from no guess)."""
+    runs agree bitwise (smoothing lengths from no guess)."""
     from disph.simulation import TimeSettings
 
     def run(h):

@@ -77,7 +77,7 @@ def test_coarse_field_is_the_fine_field_truncated():
 
 
 def test_32_and_64_cubed_are_the_same_cluster():
-    """The issue's test: at 2 x 32^3 and 2 x 64^3 (same seed) the 10 Mpc-smoothed overdensity at the peak
+    """At 2 x 32^3 and 2 x 64^3 (same seed) the 10 Mpc-smoothed overdensity at the peak
     and the 4 Mpc-smoothed displacement field agree to < 1 %."""
     grids = {n: _default_grid(n) for n in (32, 64)}
     # 10 Mpc-smoothed overdensity measured from each lattice's displacements, at the peak (box centre)
