@@ -1,6 +1,7 @@
-"""Integer timeline of power-of-two time-step bins (theory.md §7.3; design.md "Time").
+"""Integer timeline of power-of-two time-step bins (theory.md §7.3).
 
-Time t = t_begin + ti * tick with ``tick = max_step / 2**MAX_BIN``.  A particle in
+Time t = t_begin + ti * tick, where a run segment [t_begin, t_stop] (up to the next output) has
+``tick = (t_stop - t_begin) / 2**MAX_BIN`` (``Simulation`` sets it).  A particle in
 bin b takes steps of 2**b ticks; its step [ti_begin, ti_begin + 2**b) always starts
 on a multiple of 2**b, so at any sync time the active particles are exactly those
 whose step ends there.  Steps shrink at once and grow by at most one bin, and only
@@ -12,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 MAX_BIN = 40
-"""Finest resolution of the timeline: max_step / 2**40 (~1e-12 of the largest step)."""
+"""Finest resolution of the timeline: a segment is 2**40 ticks (~1e-12 of its length)."""
 
 
 def step_ticks(time_bin: np.ndarray) -> np.ndarray:
