@@ -213,30 +213,8 @@ def solve_riemann(
     f_l, _ = _pressure_function(p_star, rho_l, p_l, c_l, gamma)
     f_r, _ = _pressure_function(p_star, rho_r, p_r, c_r, gamma)
     v_star = 0.5 * (v_l + v_r) + 0.5 * (f_r - f_l)
-    g_ratio = (gamma - 1.0) / (gamma + 1.0)
-
-    left_is_shock = p_star > p_l
-    if left_is_shock:
-        ratio = p_star / p_l
-        rho_star_l = rho_l * (ratio + g_ratio) / (g_ratio * ratio + 1.0)
-        speed = v_l - c_l * np.sqrt((gamma + 1.0) / (2.0 * gamma) * ratio + (gamma - 1.0) / (2.0 * gamma))
-        left_head = left_tail = speed
-    else:
-        rho_star_l = rho_l * (p_star / p_l) ** (1.0 / gamma)
-        c_star_l = c_l * (p_star / p_l) ** ((gamma - 1.0) / (2.0 * gamma))
-        left_head, left_tail = v_l - c_l, v_star - c_star_l
-
-    right_is_shock = p_star > p_r
-    if right_is_shock:
-        ratio = p_star / p_r
-        rho_star_r = rho_r * (ratio + g_ratio) / (g_ratio * ratio + 1.0)
-        speed = v_r + c_r * np.sqrt((gamma + 1.0) / (2.0 * gamma) * ratio + (gamma - 1.0) / (2.0 * gamma))
-        right_head = right_tail = speed
-    else:
-        rho_star_r = rho_r * (p_star / p_r) ** (1.0 / gamma)
-        c_star_r = c_r * (p_star / p_r) ** ((gamma - 1.0) / (2.0 * gamma))
-        right_head, right_tail = v_r + c_r, v_star + c_star_r
-
+    rho_star_l, left_is_shock, left_head, left_tail = _outer_wave(left, c_l, -1.0, p_star, v_star, gamma)
+    rho_star_r, right_is_shock, right_head, right_tail = _outer_wave(right, c_r, 1.0, p_star, v_star, gamma)
     return StarState(
         p_star=float(p_star),
         v_star=float(v_star),
@@ -250,6 +228,28 @@ def solve_riemann(
         right_tail_speed=float(right_tail),
         gamma=gamma,
     )
+
+
+def _outer_wave(state: GasState, c_k: float, direction: float, p_star: float, v_star: float,
+                gamma: float) -> tuple[float, bool, float, float]:
+    """(star density, is a shock, head speed, tail speed) of the wave moving into ``state``.
+
+    ``direction`` is -1 for the left wave and +1 for the right one.  A shock (P* > P_K) gets the
+    Rankine–Hugoniot density and one speed (Toro 2009, eqs. 4.50, 4.52); a rarefaction the
+    isentropic density and its head/tail speeds (eqs. 4.53–4.55).
+    """
+    is_shock = p_star > state.p
+    if is_shock:
+        g_ratio = (gamma - 1.0) / (gamma + 1.0)
+        ratio = p_star / state.p
+        rho_star = state.rho * (ratio + g_ratio) / (g_ratio * ratio + 1.0)
+        speed = state.v + direction * c_k * np.sqrt(
+            (gamma + 1.0) / (2.0 * gamma) * ratio + (gamma - 1.0) / (2.0 * gamma)
+        )
+        return rho_star, is_shock, speed, speed
+    rho_star = state.rho * (p_star / state.p) ** (1.0 / gamma)
+    c_star = c_k * (p_star / state.p) ** ((gamma - 1.0) / (2.0 * gamma))
+    return rho_star, is_shock, state.v + direction * c_k, v_star + direction * c_star
 
 
 def sample_riemann(
