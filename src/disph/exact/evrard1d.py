@@ -194,6 +194,62 @@ def _energies(
 
 
 @nb.njit(cache=True)
+def _time_step(node_r, node_v, rho, pressure, gravity_mass, gamma, c_quadratic, c_linear, courant) -> float:
+    """Courant limit (sound + viscous signal) and free-fall limit, the smaller of the two."""
+    n_shells = rho.size
+    dt = 1e30
+    for k in range(n_shells):
+        width = node_r[k + 1] - node_r[k]
+        sound = np.sqrt(gamma * pressure[k] / rho[k])
+        dv = node_v[k + 1] - node_v[k]
+        signal = sound * (1.0 + c_linear)
+        if dv < 0.0:
+            signal += 2.0 * c_quadratic * (-dv)
+        dt = min(dt, courant * width / signal)
+    for i in range(1, n_shells + 1):
+        dt = min(dt, 0.05 * np.sqrt(node_r[i] ** 3 / gravity_mass[i]))
+    return dt
+
+
+@nb.njit(cache=True)
+def _heat_shells(v_half, volume, new_volume, u, rho, pressure, q_visc, total_pressure, dm, gamma, c_quadratic,
+                 c_linear) -> None:
+    """Viscous pressure q^{n+1/2} and the implicit, time-centred energy update of every shell (module docstring)."""
+    for k in range(u.size):
+        d_volume = new_volume[k] - volume[k]
+        new_rho = dm / new_volume[k]
+        dv = v_half[k + 1] - v_half[k]
+        q = 0.0
+        if dv < 0.0 and d_volume < 0.0:
+            sound = np.sqrt(gamma * pressure[k] / rho[k])
+            q = new_rho * (c_quadratic * dv * dv - c_linear * sound * dv)
+        # The nodes felt q_old in the first half-kick and feel q in the second one, so the
+        # heating uses their mean: the viscous work then matches the kinetic energy it
+        # removes to second order in dt (a lagged q alone leaves a first-order error).
+        q_mean = 0.5 * (q_visc[k] + q)
+        q_visc[k] = q
+        work = d_volume / dm
+        u[k] = (u[k] - (0.5 * pressure[k] + q_mean) * work) / (1.0 + 0.5 * (gamma - 1.0) * new_rho * work)
+        rho[k] = new_rho
+        pressure[k] = (gamma - 1.0) * new_rho * u[k]
+        total_pressure[k] = pressure[k] + q
+        volume[k] = new_volume[k]
+
+
+@nb.njit(cache=True)
+def _record(row, profile_row, profile_flags, energies, saved_r, saved_v, saved_u, node_r, node_v, u, node_mass,
+            gravity_mass, dm) -> int:
+    """Store the energies of stop ``row`` (and its profile if flagged); returns the next profile row."""
+    energies[row, 0], energies[row, 1], energies[row, 2] = _energies(node_r, node_v, u, node_mass, gravity_mass, dm)
+    if profile_flags[row]:
+        saved_r[profile_row, :] = node_r
+        saved_v[profile_row, :] = node_v
+        saved_u[profile_row, :] = u
+        return profile_row + 1
+    return profile_row
+
+
+@nb.njit(cache=True)
 def _run(
     node_r: np.ndarray,
     node_v: np.ndarray,
@@ -207,10 +263,6 @@ def _run(
     max_steps: int,
 ):
     n_shells = u.size
-    n_profiles = 0
-    for flag in profile_flags:
-        if flag:
-            n_profiles += 1
     dm = 1.0 / n_shells
     node_mass = np.full(n_shells + 1, dm)
     node_mass[0] = 0.5 * dm
@@ -219,57 +271,35 @@ def _run(
     gravity_mass[n_shells] = (n_shells - 0.25) * dm  # M_<N + m_N/2 for the half-mass surface node
 
     energies = np.zeros((stop_times.size, 3))
+    n_profiles = np.count_nonzero(profile_flags)
     saved_r = np.zeros((n_profiles, n_shells + 1))
     saved_v = np.zeros((n_profiles, n_shells + 1))
     saved_u = np.zeros((n_profiles, n_shells))
-
     volume = np.empty(n_shells)
     new_volume = np.empty(n_shells)
-    rho = np.empty(n_shells)
-    pressure = np.empty(n_shells)
     q_visc = np.zeros(n_shells)
-    total_pressure = np.empty(n_shells)
     accel = np.empty(n_shells + 1)
     v_half = np.empty(n_shells + 1)
 
     _shell_volumes(node_r, volume)
-    for k in range(n_shells):
-        rho[k] = dm / volume[k]
-        pressure[k] = (gamma - 1.0) * rho[k] * u[k]
-        total_pressure[k] = pressure[k]
+    rho = dm / volume
+    pressure = (gamma - 1.0) * rho * u
+    total_pressure = pressure.copy()
     _accelerations(node_r, total_pressure, node_mass, gravity_mass, accel)
 
     t = 0.0
     n_steps = 0
     i_stop = 0
     i_profile = 0
-    # Record anything requested at t = 0.
-    while i_stop < stop_times.size and stop_times[i_stop] <= 0.0:
-        energies[i_stop, 0], energies[i_stop, 1], energies[i_stop, 2] = _energies(
-            node_r, node_v, u, node_mass, gravity_mass, dm
-        )
-        if profile_flags[i_stop]:
-            saved_r[i_profile, :] = node_r
-            saved_v[i_profile, :] = node_v
-            saved_u[i_profile, :] = u
-            i_profile += 1
+    while i_stop < stop_times.size and stop_times[i_stop] <= 0.0:  # anything requested at t = 0
+        i_profile = _record(i_stop, i_profile, profile_flags, energies, saved_r, saved_v, saved_u, node_r, node_v,
+                            u, node_mass, gravity_mass, dm)
         i_stop += 1
 
     while i_stop < stop_times.size:
         if n_steps >= max_steps:
             return energies, saved_r, saved_v, saved_u, n_steps, False
-        # Time step: Courant (sound + viscous signal) and free fall.
-        dt = 1e30
-        for k in range(n_shells):
-            width = node_r[k + 1] - node_r[k]
-            sound = np.sqrt(gamma * pressure[k] / rho[k])
-            dv = node_v[k + 1] - node_v[k]
-            signal = sound * (1.0 + c_linear)
-            if dv < 0.0:
-                signal += 2.0 * c_quadratic * (-dv)
-            dt = min(dt, courant * width / signal)
-        for i in range(1, n_shells + 1):
-            dt = min(dt, 0.05 * np.sqrt(node_r[i] ** 3 / gravity_mass[i]))
+        dt = _time_step(node_r, node_v, rho, pressure, gravity_mass, gamma, c_quadratic, c_linear, courant)
         target = stop_times[i_stop]
         hit_stop = False
         if t + dt >= target - 1e-12 * dt:
@@ -278,34 +308,15 @@ def _run(
         elif t + 2.0 * dt > target:
             dt = 0.5 * (target - t)  # avoid a sliver step before the stop
 
-        # Kick, drift.
+        # Kick, drift; viscosity and energy; kick.
         for i in range(n_shells + 1):
             v_half[i] = node_v[i] + 0.5 * dt * accel[i]
         v_half[0] = 0.0
         for i in range(1, n_shells + 1):
             node_r[i] += dt * v_half[i]
         _shell_volumes(node_r, new_volume)
-        # Viscosity and implicit, time-centred energy update.
-        for k in range(n_shells):
-            d_volume = new_volume[k] - volume[k]
-            new_rho = dm / new_volume[k]
-            dv = v_half[k + 1] - v_half[k]
-            q = 0.0
-            if dv < 0.0 and d_volume < 0.0:
-                sound = np.sqrt(gamma * pressure[k] / rho[k])
-                q = new_rho * (c_quadratic * dv * dv - c_linear * sound * dv)
-            # The nodes felt q_old in the first half-kick and feel q in the second one, so the
-            # heating uses their mean: the viscous work then matches the kinetic energy it
-            # removes to second order in dt (a lagged q alone leaves a first-order error).
-            q_mean = 0.5 * (q_visc[k] + q)
-            q_visc[k] = q
-            work = d_volume / dm
-            u[k] = (u[k] - (0.5 * pressure[k] + q_mean) * work) / (1.0 + 0.5 * (gamma - 1.0) * new_rho * work)
-            rho[k] = new_rho
-            pressure[k] = (gamma - 1.0) * new_rho * u[k]
-            total_pressure[k] = pressure[k] + q
-            volume[k] = new_volume[k]
-        # Kick.
+        _heat_shells(v_half, volume, new_volume, u, rho, pressure, q_visc, total_pressure, dm, gamma, c_quadratic,
+                     c_linear)
         _accelerations(node_r, total_pressure, node_mass, gravity_mass, accel)
         for i in range(n_shells + 1):
             node_v[i] = v_half[i] + 0.5 * dt * accel[i]
@@ -314,14 +325,8 @@ def _run(
         t = target if hit_stop else t + dt
 
         if hit_stop:
-            energies[i_stop, 0], energies[i_stop, 1], energies[i_stop, 2] = _energies(
-                node_r, node_v, u, node_mass, gravity_mass, dm
-            )
-            if profile_flags[i_stop]:
-                saved_r[i_profile, :] = node_r
-                saved_v[i_profile, :] = node_v
-                saved_u[i_profile, :] = u
-                i_profile += 1
+            i_profile = _record(i_stop, i_profile, profile_flags, energies, saved_r, saved_v, saved_u, node_r,
+                                node_v, u, node_mass, gravity_mass, dm)
             i_stop += 1
     return energies, saved_r, saved_v, saved_u, n_steps, True
 
