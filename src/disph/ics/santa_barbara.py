@@ -721,6 +721,39 @@ def _check_positive(name: str, value) -> float:
     return value
 
 
+def _zeldovich_sphere(grid: ZeldovichGrid, a: float, radius_mpc: float, h: float):
+    """Lattice points inside the sphere after the Zel'dovich move, in physical units (theory.md §8.3).
+
+    Comoving x = q + D psi with D = a (EdS growth), cut on the minimum-image offset from the box
+    centre; peculiar velocity a H D psi.  Returns (flat lattice indices inside, physical positions
+    [kpc] about the centre, physical velocities [km/s] including the Hubble flow).
+    """
+    n, box = grid.grid_size, grid.box_mpc
+    growth = float(cosmology.growth_factor(a))
+    centre = box / 2.0
+    q = grid.lagrangian_coordinates()
+    # Minimum-image comoving offsets from the centre, one axis at a time to bound memory.
+    r2 = np.zeros(n**3)
+    offsets = []
+    for axis in range(3):
+        shape = [1, 1, 1]
+        shape[axis] = n
+        d = (q.reshape(shape) + growth * grid.displacement[axis]).ravel() - centre
+        d -= box * np.round(d / box)
+        r2 += d * d
+        offsets.append(d)
+    inside = np.flatnonzero(r2 < radius_mpc**2)
+    del r2
+    offset_in = np.stack([d[inside] for d in offsets], axis=1)
+    del offsets
+    psi_in = np.stack([grid.displacement[axis].ravel()[inside] for axis in range(3)], axis=1)
+    hubble_mpc = KPC_PER_MPC * float(cosmology.hubble(a, h))  # km/s/Mpc
+    peculiar = a * hubble_mpc * growth * psi_in  # a dx/dt, f = 1 in EdS
+    del psi_in
+    positions, velocities = physical_from_comoving(offset_in, peculiar, a, h)
+    return inside, positions, velocities
+
+
 def ics_from_zeldovich_grid(
     grid: ZeldovichGrid,
     z_start: float = 63.0,
@@ -754,30 +787,7 @@ def ics_from_zeldovich_grid(
 
     n, box = grid.grid_size, grid.box_mpc
     a = 1.0 / (1.0 + z_start)
-    growth = float(cosmology.growth_factor(a))
-    centre = box / 2.0
-    q = grid.lagrangian_coordinates()
-
-    # Minimum-image comoving offsets from the centre, one axis at a time to bound memory.
-    r2 = np.zeros(n**3)
-    offsets = []
-    for axis in range(3):
-        shape = [1, 1, 1]
-        shape[axis] = n
-        d = (q.reshape(shape) + growth * grid.displacement[axis]).ravel() - centre
-        d -= box * np.round(d / box)
-        r2 += d * d
-        offsets.append(d)
-    inside = np.flatnonzero(r2 < radius**2)
-    del r2
-    offset_in = np.stack([d[inside] for d in offsets], axis=1)
-    del offsets
-    psi_in = np.stack([grid.displacement[axis].ravel()[inside] for axis in range(3)], axis=1)
-    hubble_mpc = KPC_PER_MPC * float(cosmology.hubble(a, h))  # km/s/Mpc
-    peculiar = a * hubble_mpc * growth * psi_in  # a dx/dt, f = 1 in EdS
-    del psi_in
-    positions, velocities = physical_from_comoving(offset_in, peculiar, a, h)
-    del offset_in, peculiar
+    inside, positions, velocities = _zeldovich_sphere(grid, a, radius, h)
 
     particle_mass = float(cosmology.background_density(0.0, h)) * (KPC_PER_MPC * box) ** 3 / n**3
     u = float(thermo.internal_energy(temperature, mu))
@@ -823,6 +833,43 @@ def ics_from_zeldovich_grid(
     )
 
 
+def _checked_lattices(grid_size, parent_grid_size, peak_height, peak_overdensity_z0) -> tuple[int, int]:
+    """(output lattice, field lattice) of :func:`make_santa_barbara_ics`, with its peak options checked."""
+    if peak_height is not None and peak_overdensity_z0 is not None:
+        raise ValueError(
+            f"give one of peak_height ({peak_height}) and peak_overdensity_z0 ({peak_overdensity_z0}), "
+            "not both (set the other to None)"
+        )
+    n_out = validate_grid_size(grid_size)
+    n_field = n_out if parent_grid_size is None else validate_grid_size(parent_grid_size, "parent_grid_size")
+    if n_field < n_out:
+        raise ValueError(f"parent_grid_size = {n_field} must be >= grid_size = {n_out}")
+    return n_out, n_field
+
+
+def _constrained_zeldovich_grid(n_field: int, n_out: int, box_mpc: float, seed: int, sigma8: float,
+                                gamma_shape: float, h: float, spectral_index: float, peak_height: float | None,
+                                peak_overdensity_z0: float | None, smoothing_radius_mpc: float, zero_gradient: bool,
+                                mean_curvature: bool) -> ZeldovichGrid:
+    """The field on the ``n_field`` lattice, its central peak imposed (unless both peak values are None),
+    then Zel'dovich displacements, block-averaged down to ``n_out`` if the field lattice is finer."""
+    field_ = gaussian_random_field(n_field, box_mpc, seed, sigma8, gamma_shape, h, spectral_index)
+    if peak_height is not None or peak_overdensity_z0 is not None:
+        field_ = constrain_peak(
+            field_,
+            peak_height,
+            smoothing_radius_mpc,
+            zero_gradient,
+            peak_overdensity_z0=peak_overdensity_z0,
+            mean_curvature=mean_curvature and zero_gradient,
+        )
+    grid = zeldovich_displacements(field_)
+    del field_  # the displacements are three real fields: free the complex one before block-averaging
+    if n_field != n_out:
+        grid = degrade_by_block_average(grid, n_field // n_out)
+    return grid
+
+
 def make_santa_barbara_ics(
     grid_size: int = SB_DEFAULTS.grid_size,
     seed: int = SB_DEFAULTS.seed,
@@ -866,30 +913,11 @@ def make_santa_barbara_ics(
     time in kpc/(km/s).
     """
     started = _time.perf_counter()
-    if peak_height is not None and peak_overdensity_z0 is not None:
-        raise ValueError(
-            f"give one of peak_height ({peak_height}) and peak_overdensity_z0 ({peak_overdensity_z0}), "
-            "not both (set the other to None)"
-        )
-    n_out = validate_grid_size(grid_size)
-    n_field = n_out if parent_grid_size is None else validate_grid_size(parent_grid_size, "parent_grid_size")
-    if n_field < n_out:
-        raise ValueError(f"parent_grid_size = {n_field} must be >= grid_size = {n_out}")
+    n_out, n_field = _checked_lattices(grid_size, parent_grid_size, peak_height, peak_overdensity_z0)
     _check_positive("box_comoving_mpc", box_comoving_mpc)
-    field_ = gaussian_random_field(n_field, box_comoving_mpc, seed, sigma8, gamma_shape, h, spectral_index)
-    if peak_height is not None or peak_overdensity_z0 is not None:
-        field_ = constrain_peak(
-            field_,
-            peak_height,
-            smoothing_radius_mpc,
-            zero_gradient,
-            peak_overdensity_z0=peak_overdensity_z0,
-            mean_curvature=mean_curvature and zero_gradient,
-        )
-    grid = zeldovich_displacements(field_)
-    del field_
-    if n_field != n_out:
-        grid = degrade_by_block_average(grid, n_field // n_out)
+    grid = _constrained_zeldovich_grid(n_field, n_out, box_comoving_mpc, seed, sigma8, gamma_shape, h, spectral_index,
+                                       peak_height, peak_overdensity_z0, smoothing_radius_mpc, zero_gradient,
+                                       mean_curvature)
     ics = ics_from_zeldovich_grid(
         grid,
         z_start,
