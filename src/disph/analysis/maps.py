@@ -143,6 +143,65 @@ def _plane_axes(axis: int) -> tuple[int, int]:
     return tuple(a for a in range(3) if a != axis)
 
 
+def _check_map_options(quantities, kinds, pixel_size: float) -> None:
+    for q in quantities:
+        if q not in QUANTITIES:
+            raise ValueError(f"unknown map quantity {q!r}; choose from {QUANTITIES}")
+    for k in kinds:
+        if k not in KINDS:
+            raise ValueError(f"unknown map kind {k!r}; choose from {KINDS}")
+    if pixel_size <= 0:
+        raise ValueError(f"pixel_size = {pixel_size} must be positive (kpc)")
+
+
+def _slice_fields(snap, centre, axis: int, plane_axes, gx, gy, values, n_neighbours: int) -> dict:
+    """Gather estimates at the pixel centres (gx, gy) of the plane through ``centre`` (seed Eq. 4).
+
+    ``values``: (3, n_gas) temperature, entropy and u; returns flat per-pixel arrays by quantity.
+    """
+    ax, ay = plane_axes
+    points = np.empty((gx.size, 3))
+    points[:, axis] = centre[axis]
+    points[:, ax] = centre[ax] + gx.ravel()
+    points[:, ay] = centre[ay] + gy.ravel()
+    gas = snap.gas
+    rho, _, sums = gather_density(gas.positions, gas.masses, points, n_neighbours, values,
+                                  tree=species_tree(snap, "gas"))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return {
+            "density": rho,
+            "temperature": sums[0] / rho,
+            "entropy": sums[1] / rho,
+            "pressure": (snap.gamma - 1.0) * sums[2],
+        }
+
+
+def _projection_fields(snap, centre, radius: float, axis: int, plane_axes, n_pix: int, pixel: float, values,
+                       n_neighbours: int) -> dict:
+    """Line-of-sight integrals over |dz| < radius, deposited conservatively (module docstring).
+
+    ``values``: (3, n_gas) temperature, entropy and u; returns (n_pix, n_pix) images by quantity.
+    """
+    ax, ay = plane_axes
+    gas = snap.gas
+    support = gas_support(snap, n_neighbours)
+    rel = gas.positions - centre
+    keep = ((np.abs(rel[:, axis]) < radius) & (np.abs(rel[:, ax]) < radius + support)
+            & (np.abs(rel[:, ay]) < radius + support))
+    mass_grid, value_grid = _deposit(
+        np.ascontiguousarray(rel[keep, ax] + radius), np.ascontiguousarray(rel[keep, ay] + radius),
+        np.ascontiguousarray(support[keep]), np.ascontiguousarray(gas.masses[keep]),
+        np.ascontiguousarray(values[:, keep]), projected_kernel_table(), n_pix, n_pix, pixel)
+    area = pixel * pixel
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return {
+            "density": mass_grid / area,
+            "temperature": value_grid[0] / mass_grid,
+            "entropy": value_grid[1] / mass_grid,
+            "pressure": (snap.gamma - 1.0) * value_grid[2] / area,
+        }
+
+
 def make_maps(snap, centre, radius: float, *, pixel_size: float = DEFAULT_PIXEL_SIZE,
               quantities=QUANTITIES, kinds=KINDS, axis: int = 2, n_neighbours: int = DEFAULT_NEIGHBOURS,
               mask_outside: bool = True) -> MapSet:
@@ -153,15 +212,8 @@ def make_maps(snap, centre, radius: float, *, pixel_size: float = DEFAULT_PIXEL_
     with a warning.
     """
     centre = np.asarray(centre, dtype=np.float64)
-    for q in quantities:
-        if q not in QUANTITIES:
-            raise ValueError(f"unknown map quantity {q!r}; choose from {QUANTITIES}")
-    for k in kinds:
-        if k not in KINDS:
-            raise ValueError(f"unknown map kind {k!r}; choose from {KINDS}")
-    if pixel_size <= 0:
-        raise ValueError(f"pixel_size = {pixel_size} must be positive (kpc)")
-    ax, ay = _plane_axes(axis)
+    _check_map_options(quantities, kinds, pixel_size)
+    plane_axes = _plane_axes(axis)
     valid = np.isfinite(radius) and radius > 0 and centre.shape == (3,) and np.all(np.isfinite(centre))
     n_pix = max(1, int(math.ceil(2.0 * radius / pixel_size))) if valid else 1
     pixel = 2.0 * radius / n_pix if valid else math.nan
@@ -173,59 +225,22 @@ def make_maps(snap, centre, radius: float, *, pixel_size: float = DEFAULT_PIXEL_
         for k in kinds:
             for q in quantities:
                 images[(k, q)] = np.full((n_pix, n_pix), np.nan)
-        return MapSet(images, extent, pixel, centre, axis, (ax, ay), radius)
+        return MapSet(images, extent, pixel, centre, axis, plane_axes, radius)
 
-    gas = snap.gas
-    temperature = gas_temperature(snap)
-    entropy = gas_entropy(snap)
-    u = gas.internal_energy
+    values = np.vstack([gas_temperature(snap), gas_entropy(snap), snap.gas.internal_energy])
     coords = (np.arange(n_pix) + 0.5) * pixel - radius
     gx, gy = np.meshgrid(coords, coords)  # gx[row, col] varies along columns (x)
-    if mask_outside:
-        outside = gx**2 + gy**2 > radius**2
-
-    if "slice" in kinds:
-        points = np.empty((n_pix * n_pix, 3))
-        points[:, axis] = centre[axis]
-        points[:, ax] = centre[ax] + gx.ravel()
-        points[:, ay] = centre[ay] + gy.ravel()
-        values = np.vstack([temperature, entropy, u])
-        rho, _, sums = gather_density(gas.positions, gas.masses, points, n_neighbours, values,
-                                      tree=species_tree(snap, "gas"))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            fields = {
-                "density": rho,
-                "temperature": sums[0] / rho,
-                "entropy": sums[1] / rho,
-                "pressure": (snap.gamma - 1.0) * sums[2],
-            }
+    outside = gx**2 + gy**2 > radius**2
+    for kind in KINDS:
+        if kind not in kinds:
+            continue
+        if kind == "slice":
+            fields = _slice_fields(snap, centre, axis, plane_axes, gx, gy, values, n_neighbours)
+        else:
+            fields = _projection_fields(snap, centre, radius, axis, plane_axes, n_pix, pixel, values, n_neighbours)
         for q in quantities:
             image = fields[q].reshape(n_pix, n_pix)
             if mask_outside:
                 image[outside] = np.nan
-            images[("slice", q)] = image
-
-    if "projection" in kinds:
-        support = gas_support(snap, n_neighbours)
-        rel = gas.positions - centre
-        keep = ((np.abs(rel[:, axis]) < radius) & (np.abs(rel[:, ax]) < radius + support)
-                & (np.abs(rel[:, ay]) < radius + support))
-        values = np.vstack([temperature[keep], entropy[keep], u[keep]])
-        mass_grid, value_grid = _deposit(
-            np.ascontiguousarray(rel[keep, ax] + radius), np.ascontiguousarray(rel[keep, ay] + radius),
-            np.ascontiguousarray(support[keep]), np.ascontiguousarray(gas.masses[keep]),
-            np.ascontiguousarray(values), projected_kernel_table(), n_pix, n_pix, pixel)
-        area = pixel * pixel
-        with np.errstate(invalid="ignore", divide="ignore"):
-            fields = {
-                "density": mass_grid / area,
-                "temperature": value_grid[0] / mass_grid,
-                "entropy": value_grid[1] / mass_grid,
-                "pressure": (snap.gamma - 1.0) * value_grid[2] / area,
-            }
-        for q in quantities:
-            image = fields[q]
-            if mask_outside:
-                image[outside] = np.nan
-            images[("projection", q)] = image
-    return MapSet(images, extent, pixel, centre, axis, (ax, ay), radius)
+            images[(kind, q)] = image
+    return MapSet(images, extent, pixel, centre, axis, plane_axes, radius)
