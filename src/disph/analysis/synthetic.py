@@ -118,6 +118,59 @@ def make_snapshot(gas: dict | None, dm: dict | None, **kwargs) -> Snapshot:
     return Snapshot(gas=species[0], dm=species[1], **kwargs)
 
 
+SYNTHETIC_PAIR_MASS = 1.819e16 / 64**3
+"""Msun per gas + DM pair: the Santa Barbara box at 64^3 (10 % gas)."""
+
+
+def _cluster_species(species: str, rng: np.random.Generator, n_halo: int, n_background: int, concentration: float,
+                     r200: float, v200: float, clumps: dict, background_radius: float):
+    """(positions, velocities, kind) of one species of :func:`synthetic_cluster`.
+
+    kind: 0 halo, k >= 1 the k-th clump, -1 background.  DM follows NFW with a dispersion of v200,
+    gas an NFW profile with a 100 kpc core and a tenth of it; clump gas is twice as extended and colder.
+    """
+    parts_pos, parts_vel, parts_kind = [], [], []
+    if species == "dm":
+        r = sample_nfw_radii(n_halo, concentration, r200, 2.0 * r200, rng)
+    else:  # gas: NFW with a 100 kpc core
+        r_s = r200 / concentration
+        r = sample_radii(n_halo, lambda x, r_s=r_s: 1.0 / ((x + 100.0) * (x + r_s) ** 2), 2.0 * r200, rng)
+    parts_pos.append(r[:, None] * random_directions(n_halo, rng))
+    sigma = v200 if species == "dm" else 0.1 * v200
+    parts_vel.append(rng.normal(scale=sigma / math.sqrt(3.0), size=(n_halo, 3)))
+    parts_kind.append(np.zeros(n_halo, int))
+    clump_n, clump_masses = clumps["n"], clumps["masses"]
+    for k in range(len(clump_n)):
+        scale = 0.02 * r200 * (clump_masses[k] / 1e13) ** (1.0 / 3.0) * (1.0 if species == "dm" else 2.0)
+        pos, vel = sample_plummer(clump_n[k], clump_n[k] * SYNTHETIC_PAIR_MASS, scale, rng, r_max=5.0 * scale,
+                                  velocity_scale=0.8 if species == "dm" else 0.2)
+        parts_pos.append(pos + clumps["centres"][k])
+        parts_vel.append(vel + clumps["bulk"][k])
+        parts_kind.append(np.full(clump_n[k], k + 1))
+    rb = background_radius * rng.random(n_background) ** (1.0 / 3.0)
+    pos = rb[:, None] * random_directions(n_background, rng)
+    parts_pos.append(pos)
+    parts_vel.append(0.05 * pos + rng.normal(scale=100.0, size=(n_background, 3)))  # H0 = 0.05 km/s/kpc
+    parts_kind.append(np.full(n_background, -1))
+    return np.concatenate(parts_pos), np.concatenate(parts_vel), np.concatenate(parts_kind)
+
+
+def _gas_with_entropy_profile(gas: dict, dm: dict, gas_kind: np.ndarray, with_density: bool) -> Snapshot:
+    """Set u so that the gas has s(r) = -4 + ln(1 + (r / 150 kpc)^1.1) (clumps: s = -7) at its SSPH density."""
+    from .sph import gas_density, gas_support
+
+    snap = make_snapshot(gas, dm, redshift=0.0, label="synthetic")
+    rho = gas_density(snap)  # computed from 128 neighbours (a real snapshot stores both)
+    support = gas_support(snap)
+    radius = np.sqrt((gas["positions"] ** 2).sum(axis=1))
+    target_s = -4.0 + np.log1p((radius / 150.0) ** 1.1)
+    target_s[gas_kind > 0] = -7.0  # cold clumps
+    gas["internal_energy"] = internal_energy_from_entropy(target_s, rho)
+    gas["density"] = rho if with_density else None
+    gas["smoothing_length"] = support if with_density else None
+    return make_snapshot(gas, dm, redshift=0.0, label="synthetic")
+
+
 def synthetic_cluster(n_per_species: int = 64**3, seed: int = 2016, m200: float = 1.2e15,
                       concentration: float = 5.0, n_clumps: int = 12, background_radius: float = 32000.0,
                       with_density: bool = True, background: bool = True) -> tuple[Snapshot, dict]:
@@ -135,7 +188,7 @@ def synthetic_cluster(n_per_species: int = 64**3, seed: int = 2016, m200: float 
     every particle not in a clump (a stress test, ~60 % of the particles inside R200).
     """
     rng = np.random.default_rng(seed)
-    pair_mass = 1.819e16 / 64**3
+    pair_mass = SYNTHETIC_PAIR_MASS
     m_dm, m_gas = 0.9 * pair_mass, 0.1 * pair_mass
     clump_masses = np.geomspace(2e12, 4e13, n_clumps)
     clump_n = np.maximum(64, np.round(clump_masses / pair_mass).astype(int))
@@ -152,53 +205,17 @@ def synthetic_cluster(n_per_species: int = 64**3, seed: int = 2016, m200: float 
         raise ValueError("n_per_species too small for the halo and clumps")
     clump_centres = random_directions(n_clumps, rng) * rng.uniform(0.3, 0.9, n_clumps)[:, None] * r200
     clump_bulk = random_directions(n_clumps, rng) * 0.7 * v200
-
-    species = {}
-    for name in ("dm", "gas"):
-        parts_pos, parts_vel, parts_kind = [], [], []
-        if name == "dm":
-            r = sample_nfw_radii(n_halo, concentration, r200, 2.0 * r200, rng)
-        else:  # gas: NFW with a 100 kpc core
-            r_s = r200 / concentration
-            r = sample_radii(n_halo, lambda x, r_s=r_s: 1.0 / ((x + 100.0) * (x + r_s) ** 2), 2.0 * r200, rng)
-        parts_pos.append(r[:, None] * random_directions(n_halo, rng))
-        sigma = v200 if name == "dm" else 0.1 * v200
-        parts_vel.append(rng.normal(scale=sigma / math.sqrt(3.0), size=(n_halo, 3)))
-        parts_kind.append(np.zeros(n_halo, int))
-        for k in range(n_clumps):
-            scale = 0.02 * r200 * (clump_masses[k] / 1e13) ** (1.0 / 3.0) * (1.0 if name == "dm" else 2.0)
-            pos, vel = sample_plummer(clump_n[k], clump_n[k] * pair_mass, scale, rng, r_max=5.0 * scale,
-                                      velocity_scale=0.8 if name == "dm" else 0.2)
-            parts_pos.append(pos + clump_centres[k])
-            parts_vel.append(vel + clump_bulk[k])
-            parts_kind.append(np.full(clump_n[k], k + 1))
-        rb = background_radius * rng.random(n_background) ** (1.0 / 3.0)
-        pos = rb[:, None] * random_directions(n_background, rng)
-        parts_pos.append(pos)
-        parts_vel.append(0.05 * pos + rng.normal(scale=100.0, size=(n_background, 3)))  # H0 = 0.05 km/s/kpc
-        parts_kind.append(np.full(n_background, -1))
-        species[name] = (np.concatenate(parts_pos), np.concatenate(parts_vel), np.concatenate(parts_kind))
-
-    dm_pos, dm_vel, _ = species["dm"]
-    gas_pos, gas_vel, gas_kind = species["gas"]
+    clumps = dict(n=clump_n, masses=clump_masses, centres=clump_centres, bulk=clump_bulk)
+    dm_pos, dm_vel, _ = _cluster_species("dm", rng, n_halo, n_background, concentration, r200, v200, clumps,
+                                         background_radius)
+    gas_pos, gas_vel, gas_kind = _cluster_species("gas", rng, n_halo, n_background, concentration, r200, v200,
+                                                  clumps, background_radius)
     n = n_per_species
     ids = np.arange(n, dtype=np.int64)
     dm = dict(positions=dm_pos, velocities=dm_vel, masses=np.full(n, m_dm), particle_ids=ids + n)
     gas = dict(positions=gas_pos, velocities=gas_vel, masses=np.full(n, m_gas), particle_ids=ids,
                internal_energy=np.ones(n))
-    snap = make_snapshot(gas, dm, redshift=0.0, label="synthetic")
-    from .sph import gas_density, gas_support
-
-    rho = gas_density(snap)  # computed from 128 neighbours (a real snapshot stores both)
-    support = gas_support(snap)
-    radius = np.sqrt((gas_pos**2).sum(axis=1))
-    target_s = -4.0 + np.log1p((radius / 150.0) ** 1.1)
-    target_s[gas_kind > 0] = -7.0  # cold clumps
-    u = internal_energy_from_entropy(target_s, rho)
-    gas["internal_energy"] = u
-    gas["density"] = rho if with_density else None
-    gas["smoothing_length"] = support if with_density else None
-    snap = make_snapshot(gas, dm, redshift=0.0, label="synthetic")
+    snap = _gas_with_entropy_profile(gas, dm, gas_kind, with_density)
     truth = dict(r200=r200, m200=m200, clump_centres=clump_centres, clump_masses=clump_n * pair_mass,
                  n_halo=n_halo, n_background=n_background)
     return snap, truth
