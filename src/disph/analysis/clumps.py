@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -52,13 +53,63 @@ UNBINDING_THETA = 0.7
 
 
 @nb.njit(cache=True)
+def _two_densest_before(i, r, rank, neighbours):
+    """The two local particles of ``i`` that come before rank ``r`` in the sweep, densest first (-1: none)."""
+    n = rank.shape[0]
+    best1 = -1
+    best2 = -1
+    r1 = n
+    r2 = n
+    for kk in range(neighbours.shape[1]):
+        j = neighbours[i, kk]
+        if j < 0:
+            continue
+        rj = rank[j]
+        if rj < r:
+            if rj < r1:
+                best2 = best1
+                r2 = r1
+                best1 = j
+                r1 = rj
+            elif rj < r2:
+                best2 = j
+                r2 = rj
+    return best1, best2
+
+
+@nb.njit(cache=True)
+def _merge_at_saddle(ha, hb, head, nxt, tail, length, cand_head, cand_len, n_cand, min_length, register_both):
+    """Register the groups of heads ``ha`` and ``hb`` as candidates and merge them; returns (head, n_cand).
+
+    The smaller group (ties: the larger head) is always registered, the larger only if ``register_both``.
+    """
+    if length[hb] > length[ha] or (length[hb] == length[ha] and hb < ha):
+        ha, hb = hb, ha
+    if length[hb] >= min_length:
+        cand_head[n_cand] = hb
+        cand_len[n_cand] = length[hb]
+        n_cand += 1
+    if register_both and length[ha] >= min_length:
+        cand_head[n_cand] = ha
+        cand_len[n_cand] = length[ha]
+        n_cand += 1
+    nxt[tail[ha]] = hb
+    tail[ha] = tail[hb]
+    length[ha] += length[hb]
+    s = hb
+    while s >= 0:
+        head[s] = ha
+        s = nxt[s]
+    return ha, n_cand
+
+
+@nb.njit(cache=True)
 def _sweep(order, rank, neighbours, min_length, register_both):
     """Excursion-set sweep.  Returns (candidate heads, candidate lengths, chain order, chain position).
 
     At a saddle both groups are registered if ``register_both``, else only the smaller.
     """
     n = order.shape[0]
-    n_k = neighbours.shape[1]
     head = np.full(n, -1, np.int64)
     nxt = np.full(n, -1, np.int64)
     tail = np.zeros(n, np.int64)
@@ -68,55 +119,21 @@ def _sweep(order, rank, neighbours, min_length, register_both):
     n_cand = 0
     for r in range(n):
         i = order[r]
-        best1 = -1
-        best2 = -1
-        r1 = n
-        r2 = n
-        for kk in range(n_k):
-            j = neighbours[i, kk]
-            if j < 0:
-                continue
-            rj = rank[j]
-            if rj < r:
-                if rj < r1:
-                    best2 = best1
-                    r2 = r1
-                    best1 = j
-                    r1 = rj
-                elif rj < r2:
-                    best2 = j
-                    r2 = rj
-        if best1 < 0:
+        best1, best2 = _two_densest_before(i, r, rank, neighbours)
+        if best1 < 0:  # a peak: a new group
             head[i] = i
             tail[i] = i
             length[i] = 1
             continue
         h = head[best1]
         if best2 >= 0 and head[best2] != h:
-            ha = h
-            hb = head[best2]
-            if length[hb] > length[ha] or (length[hb] == length[ha] and hb < ha):
-                ha, hb = hb, ha
-            if length[hb] >= min_length:
-                cand_head[n_cand] = hb
-                cand_len[n_cand] = length[hb]
-                n_cand += 1
-            if register_both and length[ha] >= min_length:
-                cand_head[n_cand] = ha
-                cand_len[n_cand] = length[ha]
-                n_cand += 1
-            nxt[tail[ha]] = hb
-            tail[ha] = tail[hb]
-            length[ha] += length[hb]
-            s = hb
-            while s >= 0:
-                head[s] = ha
-                s = nxt[s]
-            h = ha
+            h, n_cand = _merge_at_saddle(h, head[best2], head, nxt, tail, length, cand_head, cand_len, n_cand,
+                                         min_length, register_both)
         head[i] = h
         nxt[tail[h]] = i
         tail[h] = i
         length[h] += 1
+    # every final group is a candidate too; lay the groups out one after the other
     chain = np.empty(n, np.int64)
     position = np.empty(n, np.int64)
     filled = 0
@@ -205,55 +222,46 @@ def _merge_neighbours(dist: np.ndarray, idx: np.ndarray, n_link: int) -> np.ndar
     return np.ascontiguousarray(chosen)
 
 
-def find_clumps(snap, centre, radius: float, *, n_neighbours: int = DEFAULT_NEIGHBOURS,
-                n_link: int = DEFAULT_LINK_NEIGHBOURS, min_particles: int = DEFAULT_MIN_PARTICLES,
-                max_unbind_fraction: float = 0.1, softening_dm: float | None = None,
-                softening_gas: float | None = None, theta: float = UNBINDING_THETA,
-                cluster_centre=None, host_fraction: float = 0.1, linking: str = "species",
-                saddle: str = "both") -> ClumpCatalogue:
-    """Find self-bound clumps among the particles within ``radius`` (kpc, normally R200) of ``centre``.
+class _Members(NamedTuple):
+    """The particles within the radius, gas first, as flat arrays (kpc, km/s, Msun, kpc^2)."""
 
-    ``linking``: ``"species"`` (seed Appendix D: local particles and densities of the particle's own
-    species) or ``"all"`` (any-species links, summed density); ``saddle``: ``"both"`` (seed) or
-    ``"smaller"`` groups registered at a saddle.  Potentials use the snapshot's softenings, or
-    ``softening_dm`` / ``softening_gas`` (kpc) where given.  ``cluster_centre`` (default ``centre``)
-    is the point distances are measured from.  The most massive clump is flagged as the host (the
-    cluster itself) when its density peak lies within ``host_fraction * radius`` of
-    ``cluster_centre``.  Returns an empty catalogue with a warning when nothing qualifies.
-    """
-    centre = np.asarray(centre, dtype=np.float64)
-    cluster_centre = centre if cluster_centre is None else np.asarray(cluster_centre, dtype=np.float64)
-    meta = dict(cluster_centre=cluster_centre, radius=radius, redshift=snap.redshift, time_gyr=snap.time_gyr)
-    if linking not in LINKING_CHOICES or saddle not in SADDLE_CHOICES:
-        raise ValueError(f"linking must be one of {LINKING_CHOICES} (got {linking!r}) and saddle one of "
-                         f"{SADDLE_CHOICES} (got {saddle!r})")
-    if not (np.isfinite(radius) and radius > 0 and np.all(np.isfinite(centre))):
-        warn(f"clump finder skipped: radius {radius!r} or centre {centre!r} undefined; no clumps")
-        return ClumpCatalogue.empty(**meta)
-    if min_particles < 2 or not 0 < max_unbind_fraction <= 1 or n_link < 2:
-        raise ValueError("min_particles and n_link must be >= 2 and max_unbind_fraction in (0, 1]")
+    positions: np.ndarray
+    velocities: np.ndarray
+    masses: np.ndarray
+    is_gas: np.ndarray
+    ids: np.ndarray
+    eps2: np.ndarray
 
-    # ---- particles inside the radius, gas first ----
+
+def _blocks_within(snap, centre, radius: float) -> list:
+    """(species, is_gas, indices of its particles within ``radius`` of ``centre``), gas first."""
     blocks = []
     for part, is_gas in ((snap.gas, True), (snap.dm, False)):
         if part is None:
             continue
         sel = np.flatnonzero(((part.positions - centre) ** 2).sum(axis=1) < radius * radius)
         blocks.append((part, is_gas, sel))
-    n_total = sum(b[2].size for b in blocks)
-    if n_total < min_particles:
-        warn(f"only {n_total} particles within {radius:.4g} kpc: fewer than min_particles = {min_particles}; no clumps")
-        return ClumpCatalogue.empty(**meta)
+    return blocks
 
-    positions = np.concatenate([b[0].positions[b[2]] for b in blocks])
-    velocities = np.concatenate([b[0].velocities[b[2]] for b in blocks])
-    masses = np.concatenate([b[0].masses[b[2]] for b in blocks])
-    is_gas = np.concatenate([np.full(b[2].size, b[1]) for b in blocks])
-    ids = np.concatenate([b[0].particle_ids[b[2]] for b in blocks])
+
+def _members(snap, blocks: list, softening_dm, softening_gas) -> _Members:
     overrides = {True: softening_gas, False: softening_dm}
-    eps2 = np.concatenate([species_softening_squared(snap, b[0], overrides[b[1]])[b[2]] for b in blocks])
+    return _Members(
+        positions=np.concatenate([b[0].positions[b[2]] for b in blocks]),
+        velocities=np.concatenate([b[0].velocities[b[2]] for b in blocks]),
+        masses=np.concatenate([b[0].masses[b[2]] for b in blocks]),
+        is_gas=np.concatenate([np.full(b[2].size, b[1]) for b in blocks]),
+        ids=np.concatenate([b[0].particle_ids[b[2]] for b in blocks]),
+        eps2=np.concatenate([species_softening_squared(snap, b[0], overrides[b[1]])[b[2]] for b in blocks]),
+    )
 
-    # ---- step 1: per-species densities; the same queries give each particle's nearest of each species ----
+
+def _local_densities(snap, blocks, n_total: int, n_neighbours: int, n_link: int, linking: str):
+    """Step 1: per-species densities; the same queries give each particle's nearest of each species.
+
+    Returns (own-species density, summed density, candidate distances, candidate member indices);
+    with ``linking="species"`` only the particle's own species is queried.
+    """
     subset_index = {}
     offset = 0
     for part, part_is_gas, sel in blocks:
@@ -293,31 +301,30 @@ def find_clumps(snap, centre, radius: float, *, n_neighbours: int = DEFAULT_NEIG
             near_idx[rows, column:column + width] = subset_index[other_is_gas][idx]
             column += width
         offset += sel.size
+    return own_density, total_density, near_dist, near_idx
 
-    # ---- step 2: sweep ----
-    density = own_density if linking == "species" else total_density
-    order = np.argsort(-density, kind="stable")
-    rank = np.empty(n_total, np.int64)
-    rank[order] = np.arange(n_total)
-    neighbours = _merge_neighbours(near_dist, near_idx, n_link)
-    cand_head, cand_len, chain, chain_pos = _sweep(order, rank, neighbours, min_particles, saddle == "both")
-    pairs = np.unique(np.stack([cand_len, cand_head], axis=1), axis=0)  # ascending length, no duplicates
-    n_candidates = int(pairs.shape[0])
 
-    # ---- step 3: unbinding ----
+def _bound_candidates(pairs, chain, chain_pos, m: _Members, min_particles: int, max_unbind_fraction: float,
+                      theta: float) -> list:
+    """Step 3: (head, bound members, their potential) of every candidate that keeps >= min_particles bound."""
     bound_sets = []
     for length, head in pairs:
         start = chain_pos[head]
         members = chain[start:start + length]
-        mask, phi = unbind(positions[members], velocities[members], masses[members], eps2[members],
+        mask, phi = unbind(m.positions[members], m.velocities[members], m.masses[members], m.eps2[members],
                            max_fraction=max_unbind_fraction, min_count=min_particles, theta=theta,
                            return_potential=True)
         if np.count_nonzero(mask) >= min_particles:
             bound_sets.append((head, members[mask], phi[mask]))
+    return bound_sets
 
-    # ---- step 4: exclusive membership, smallest first; a later copy of the same peak replaces the earlier ----
+
+def _exclusive_clumps(bound_sets: list, m: _Members, min_particles: int, max_unbind_fraction: float,
+                      theta: float) -> list:
+    """Step 4: exclusive membership, smallest first; a later copy of the same peak replaces the earlier."""
+    positions, velocities, masses, eps2 = m.positions, m.velocities, m.masses, m.eps2
     bound_sets.sort(key=lambda item: item[1].size)
-    owner = np.full(n_total, -1, dtype=np.int64)  # index into `kept` of the clump holding each particle
+    owner = np.full(positions.shape[0], -1, dtype=np.int64)  # index into `kept` of the clump holding each particle
     kept = []  # (head, members) or None once replaced
     for head, members, phi in bound_sets:
         holders = owner[members]
@@ -341,12 +348,13 @@ def find_clumps(snap, centre, radius: float, *, n_neighbours: int = DEFAULT_NEIG
                 kept[k] = None
             owner[own] = len(kept)
             kept.append((head, own))
-    clumps = [entry[1] for entry in kept if entry is not None]
-    if not clumps:
-        warn(f"no self-bound clump with >= {min_particles} particles within {radius:.4g} kpc "
-             f"({n_candidates} candidates examined)")
-        return ClumpCatalogue.empty(n_candidates=n_candidates, **meta)
+    return [entry[1] for entry in kept if entry is not None]
 
+
+def _catalogue(clumps: list, m: _Members, density, cluster_centre, radius: float, host_fraction: float,
+               n_candidates: int, meta: dict) -> ClumpCatalogue:
+    """The catalogue of ``clumps`` (member index arrays), most massive first."""
+    positions, velocities, masses, is_gas, ids = m.positions, m.velocities, m.masses, m.is_gas, m.ids
     n_clumps = len(clumps)
     mass = np.array([masses[c].sum() for c in clumps])
     gas_mass = np.array([masses[c][is_gas[c]].sum() for c in clumps])
@@ -376,6 +384,61 @@ def find_clumps(snap, centre, radius: float, *, n_neighbours: int = DEFAULT_NEIG
         n_candidates=n_candidates,
         **meta,
     )
+
+
+def find_clumps(snap, centre, radius: float, *, n_neighbours: int = DEFAULT_NEIGHBOURS,
+                n_link: int = DEFAULT_LINK_NEIGHBOURS, min_particles: int = DEFAULT_MIN_PARTICLES,
+                max_unbind_fraction: float = 0.1, softening_dm: float | None = None,
+                softening_gas: float | None = None, theta: float = UNBINDING_THETA,
+                cluster_centre=None, host_fraction: float = 0.1, linking: str = "species",
+                saddle: str = "both") -> ClumpCatalogue:
+    """Find self-bound clumps among the particles within ``radius`` (kpc, normally R200) of ``centre``.
+
+    ``linking``: ``"species"`` (seed Appendix D: local particles and densities of the particle's own
+    species) or ``"all"`` (any-species links, summed density); ``saddle``: ``"both"`` (seed) or
+    ``"smaller"`` groups registered at a saddle.  Potentials use the snapshot's softenings, or
+    ``softening_dm`` / ``softening_gas`` (kpc) where given.  ``cluster_centre`` (default ``centre``)
+    is the point distances are measured from.  The most massive clump is flagged as the host (the
+    cluster itself) when its density peak lies within ``host_fraction * radius`` of
+    ``cluster_centre``.  Returns an empty catalogue with a warning when nothing qualifies.
+    The steps are those of the module docstring.
+    """
+    centre = np.asarray(centre, dtype=np.float64)
+    cluster_centre = centre if cluster_centre is None else np.asarray(cluster_centre, dtype=np.float64)
+    meta = dict(cluster_centre=cluster_centre, radius=radius, redshift=snap.redshift, time_gyr=snap.time_gyr)
+    if linking not in LINKING_CHOICES or saddle not in SADDLE_CHOICES:
+        raise ValueError(f"linking must be one of {LINKING_CHOICES} (got {linking!r}) and saddle one of "
+                         f"{SADDLE_CHOICES} (got {saddle!r})")
+    if not (np.isfinite(radius) and radius > 0 and np.all(np.isfinite(centre))):
+        warn(f"clump finder skipped: radius {radius!r} or centre {centre!r} undefined; no clumps")
+        return ClumpCatalogue.empty(**meta)
+    if min_particles < 2 or not 0 < max_unbind_fraction <= 1 or n_link < 2:
+        raise ValueError("min_particles and n_link must be >= 2 and max_unbind_fraction in (0, 1]")
+    blocks = _blocks_within(snap, centre, radius)
+    n_total = sum(b[2].size for b in blocks)
+    if n_total < min_particles:
+        warn(f"only {n_total} particles within {radius:.4g} kpc: fewer than min_particles = {min_particles}; no clumps")
+        return ClumpCatalogue.empty(**meta)
+    members = _members(snap, blocks, softening_dm, softening_gas)
+    own_density, total_density, near_dist, near_idx = _local_densities(snap, blocks, n_total, n_neighbours, n_link,
+                                                                       linking)
+    # ---- step 2: sweep ----
+    density = own_density if linking == "species" else total_density
+    order = np.argsort(-density, kind="stable")
+    rank = np.empty(n_total, np.int64)
+    rank[order] = np.arange(n_total)
+    neighbours = _merge_neighbours(near_dist, near_idx, n_link)
+    cand_head, cand_len, chain, chain_pos = _sweep(order, rank, neighbours, min_particles, saddle == "both")
+    pairs = np.unique(np.stack([cand_len, cand_head], axis=1), axis=0)  # ascending length, no duplicates
+    n_candidates = int(pairs.shape[0])
+
+    bound_sets = _bound_candidates(pairs, chain, chain_pos, members, min_particles, max_unbind_fraction, theta)
+    clumps = _exclusive_clumps(bound_sets, members, min_particles, max_unbind_fraction, theta)
+    if not clumps:
+        warn(f"no self-bound clump with >= {min_particles} particles within {radius:.4g} kpc "
+             f"({n_candidates} candidates examined)")
+        return ClumpCatalogue.empty(n_candidates=n_candidates, **meta)
+    return _catalogue(clumps, members, density, cluster_centre, radius, host_fraction, n_candidates, meta)
 
 
 # ----------------------------------------------------------------------------------------------
