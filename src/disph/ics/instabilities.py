@@ -17,17 +17,13 @@ Diagnostics: :func:`temperature` (T = (gamma - 1) mu u with k_B/m_p = 1, §11.8)
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from .. import thermo
 from ..exact.kelvin_helmholtz import McNallyParameters, mcnally_profile
 from ..particles import make_gas
 from .lattice import cubic_lattice
-
-if TYPE_CHECKING:
-    from .problems import Problem
+from .problem import Problem
 
 __all__ = [
     "PROBLEMS",
@@ -73,14 +69,6 @@ def _reject_options(problem: str, dim_text: str, options: dict) -> None:
     if "dim" in options:
         raise ValueError(f"{problem} is a {dim_text} problem; it takes no dim option (got dim={options['dim']!r})")
     raise ValueError(f"{problem} ({dim_text}) does not take the option(s) {names}")
-
-
-def _problem(*args, **kwargs) -> Problem:
-    """A :class:`disph.ics.problems.Problem`, imported on use so that problems.py can import
-    this module at its end to register the problems below."""
-    from .problems import Problem
-
-    return Problem(*args, **kwargs)
 
 
 # -- diagnostics --------------------------------------------------------------------------------
@@ -174,7 +162,7 @@ def composition_contact(resolution: int = 100, gamma: float = 5.0 / 3.0, mu_inne
     mu = np.where(is_inner, mu_inner, mu_outer)
     u = pressure / ((gamma - 1.0) * rho)
     gas = make_gas(x[:, None], np.zeros((x.size, 1)), mass, u, mean_molecular_weight=mu, alpha_visc=alpha_visc)
-    return _problem(
+    return Problem(
         "contact", gas, 1, gamma, t_end, periodic=True, box_size=(1.0,),
         description=f"1D composition contact, mu = {mu_inner:g} in [0.25, 0.75), {mu_outer:g} outside, "
                     f"P = {pressure:g}, T = {temperature_value:g}",
@@ -276,7 +264,7 @@ def kelvin_helmholtz(resolution: int = 64, gamma: float = 5.0 / 3.0, density_con
     velocities[:, 1] = perturbation * np.sin(4.0 * np.pi * positions[:, 0])
     u = params.pressure / ((gamma - 1.0) * rho)
     gas = make_gas(positions[:, :2], velocities[:, :2], mass, u, alpha_visc=alpha_visc)
-    return _problem(
+    return Problem(
         "kelvin_helmholtz", gas, 2, gamma, t_end, periodic=True, box_size=(1.0, 1.0),
         description=f"2D McNally et al. (2012) Kelvin-Helmholtz, contrast {density_contrast:g}, "
                     f"{resolution} particles per unit length in the light gas",
@@ -357,7 +345,7 @@ def blob(resolution: int = 2, gamma: float = 5.0 / 3.0, dim: int = 3, box: tuple
     t_cc = 2.0 * np.sqrt(chi) / v_wind
     t_kh = 1.6 * t_cc
     ambient_temperature = pressure / rho_amb  # T = (gamma - 1) mu u = P mu / rho with mu = 1
-    return _problem(
+    return Problem(
         "blob" if dim == 3 else "blob2d", gas, dim, gamma, t_end_kh * t_kh, periodic=True, box_size=box,
         description=f"{dim}D blob test: chi = {chi:g}, Mach {mach:g} wind along axis {dim - 1}, "
                     f"{resolution} ambient spacings per cloud radius",

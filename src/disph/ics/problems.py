@@ -3,29 +3,12 @@ dimensionless units and the settings that define the test (theory.md §11)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
-from ..particles import ParticleSet, make_gas
+from ..particles import make_gas
+from . import instabilities
 from .lattice import cubic_lattice
-
-
-@dataclass
-class Problem:
-    """Particles plus the run settings a test problem prescribes."""
-
-    name: str
-    gas: ParticleSet
-    dim: int
-    gamma: float
-    t_end: float
-    periodic: bool = False
-    box_size: tuple = (0.0, 0.0, 0.0)
-    dm: ParticleSet | None = None
-    gravitational_constant: float = 0.0
-    description: str = ""
-    extra: dict = field(default_factory=dict)
+from .problem import Problem  # re-exported: the record every problem returns
 
 
 def sod_tube_3d(resolution: int = 32, gamma: float = 5.0 / 3.0, cross_section_cells: int = 10,
@@ -152,7 +135,5 @@ def evrard_collapse(resolution: int = 20, gamma: float = 5.0 / 3.0, n_particles:
 
 
 PROBLEMS["evrard"] = evrard_collapse
-
-from . import instabilities  # noqa: E402  (defines problems on top of Problem above)
 
 PROBLEMS.update(instabilities.PROBLEMS)
