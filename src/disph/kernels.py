@@ -30,6 +30,14 @@ WENDLAND_C4 = 0
 CUBIC_SPLINE = 1
 
 KERNEL_IDS = {"wendland_c4": WENDLAND_C4, "cubic_spline": CUBIC_SPLINE}
+"""The kernel registry: name -> integer id (the one place kernel names are spelled)."""
+
+DEFAULT_KERNEL = "wendland_c4"
+
+
+def names() -> list[str]:
+    """Every registered kernel name."""
+    return list(KERNEL_IDS)
 
 # Normalisations C_D (theory.md §1.1 for Wendland C4; cubic spline with support H).
 _NORM = np.array(

@@ -156,3 +156,19 @@ PROBLEMS["evrard"] = evrard_collapse
 from . import instabilities  # noqa: E402  (defines problems on top of Problem above)
 
 PROBLEMS.update(instabilities.PROBLEMS)
+"""The problem registry: name -> IC builder ``f(resolution, gamma=...) -> Problem``."""
+
+DEFAULT_PROBLEM = "sod"
+
+
+def names() -> list[str]:
+    """Every registered problem name."""
+    return list(PROBLEMS)
+
+
+def get(name: str):
+    """The IC builder of a problem name; raises ValueError for unknown names."""
+    try:
+        return PROBLEMS[name]
+    except KeyError:
+        raise ValueError(f"unknown problem {name!r}; choose one of {sorted(PROBLEMS)}") from None

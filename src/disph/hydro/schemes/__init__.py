@@ -30,12 +30,22 @@ DISPH = 1
 SCHEMES = {ssph.NAME: (SSPH, ssph), disph.NAME: (DISPH, disph)}
 
 
-def scheme_id(name: str) -> int:
-    """Integer id of a scheme name; raises ValueError for unknown names."""
+def names() -> list[str]:
+    """Every registered scheme name (the choices of the parameter files and the CLI)."""
+    return list(SCHEMES)
+
+
+def get(name: str):
+    """The registry entry of a scheme name; raises ValueError for unknown names."""
     try:
-        return SCHEMES[name][0]
+        return SCHEMES[name]
     except KeyError:
         raise ValueError(f"unknown hydro scheme {name!r}; choose one of {sorted(SCHEMES)}") from None
+
+
+def scheme_id(name: str) -> int:
+    """Integer id of a scheme name; raises ValueError for unknown names."""
+    return get(name)[0]
 
 
 @nb.njit(inline="always", cache=True)
