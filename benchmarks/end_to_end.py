@@ -90,7 +90,7 @@ _PATCHES = [
     ("disph.simulation", "Simulation._record", "step"),
     ("disph.runner", "write_snapshot", "io"),
     ("disph.cosmological_run", "write_snapshot", "io"),
-    ("disph.cosmological_run", "save_checkpoint", "io"),
+    ("disph.driver", "save_checkpoint", "io"),
 ]
 
 

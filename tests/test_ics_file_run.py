@@ -92,7 +92,7 @@ def test_run_from_gadget_file_matches_builtin_run(builtin, tmp_path):
                  str(tmp_path / "file"), "--no-analysis", "--quiet"]) == 0
     expected, got = _final_state(straight), _final_state(tmp_path / "file" / "disph")
     folders = (straight, tmp_path / "file" / "disph")
-    steps = [json.loads((folder / "run.json").read_text())["steps"] for folder in folders]
+    steps = [json.loads((folder / "run.json").read_text())["summary"]["steps"] for folder in folders]
     assert steps[0] == steps[1] >= 200
     assert sorted(expected) == sorted(got)
     # Not bitwise: the GADGET units (x/a + centre in kpc/h, v - H r) round 14 % of the IC coordinates

@@ -98,17 +98,17 @@ def test_sigkill_then_sigterm_then_restart_matches_uninterrupted_run(tmp_path):
 
 
 def test_checkpoint_at_every_snapshot_and_on_the_wall_clock(tmp_path, monkeypatch):
-    from disph import cosmological_run
+    from disph import driver
     from disph.cosmological_run import SantaBarbaraConfig, run_santa_barbara
 
     saved = []
-    real = cosmological_run.save_checkpoint
+    real = driver.save_checkpoint
 
     def recording(path, sim, metadata=None):
         saved.append((sim.step_count, sim.segment is None, len(list(Path(path).parent.glob("snapshot_*.hdf5")))))
         return real(path, sim, metadata)
 
-    monkeypatch.setattr(cosmological_run, "save_checkpoint", recording)
+    monkeypatch.setattr(driver, "save_checkpoint", recording)
     config = SantaBarbaraConfig(grid_size=16, output=str(tmp_path / "a"), z_end=56.0, output_redshifts=[60.0, 56.0])
     assert SantaBarbaraConfig().checkpoint_minutes <= 10.0
     run_santa_barbara(config, progress=False)

@@ -22,7 +22,7 @@ def finished_run(request, tmp_path_factory):
 
 def test_bound_cluster_of_the_expected_mass_forms(finished_run):
     scheme, out = finished_run
-    summary = json.loads((out / "run.json").read_text())
+    summary = json.loads((out / "run.json").read_text())["summary"]
     assert summary["finished"] and summary["snapshots"] == ["snapshot_0000.hdf5", "snapshot_0001.hdf5"]
     snap = load_snapshot(out / "snapshot_0001.hdf5")
     assert abs(snap.redshift) < 1e-9

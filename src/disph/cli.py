@@ -53,7 +53,10 @@ def _add_ics_arguments(parser: argparse.ArgumentParser) -> None:
     """``--ics FILE`` and the unit options of GADGET/SWIFT files (the [initial_conditions] keys)."""
     group = parser.add_argument_group("initial conditions from a file (disph, GADGET binary 1/2, GADGET/SWIFT HDF5)")
     group.add_argument("--ics", metavar="FILE", help="IC file or multi-file prefix to run instead of generating ICs")
-    group.add_argument("--ics-format", choices=["auto", "disph", "gadget"], help="file kind (default: detect)")
+    from .config import PARAMETER_SPECS
+
+    formats = PARAMETER_SPECS["initial_conditions"]["format"].options
+    group.add_argument("--ics-format", choices=formats, help="file kind (default: detect)")
     group.add_argument("--length-unit-kpc-over-h", type=float, help="GADGET length unit in kpc/h (1000 for Mpc/h)")
     group.add_argument("--mass-unit-msun-over-h", type=float, help="GADGET mass unit in Msun/h (default 1e10)")
     group.add_argument("--velocity-unit-kms", type=float, help="GADGET velocity unit in km/s (default 1)")
@@ -98,77 +101,95 @@ def _check_option(table: str, key: str, value, option: str):
 
 
 def _build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+    from .config import PARAMETER_SPECS
+
     parser = _Parser(
         prog="disph",
         description="Cosmological N-body + SPH with standard SPH (SSPH) and density-independent SPH (DISPH).",
-        epilog=EPILOG,
+        epilog=EPILOG + f"\nParameter-file tables: {', '.join(f'[{t}]' for t in PARAMETER_SPECS)} "
+                        "(keys: disph run --help, disph santa-barbara --help, docs/parameters.md).\n",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    from . import __version__
-
     parser.add_argument("--version", action="version", version=f"disph {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-
-    run = sub.add_parser("run", help="run a built-in test problem",
-                         formatter_class=argparse.RawDescriptionHelpFormatter,
-                         description="Run a built-in problem and write snapshots: sod (3D Sod tube), square (2D "
-                                     "hydrostatic square), pulse (3D adiabatic pulse), sedov (3D blast), evrard "
-                                     "(adiabatic collapse with self-gravity), contact (1D mu-contact), "
-                                     "kelvin_helmholtz (2D), blob (3D cloud in a wind), blob2d.")
-    run.add_argument("problem", nargs="?",
-                     help="sod, square, pulse, sedov, evrard, contact, kelvin_helmholtz, blob, blob2d")
-    run.add_argument("--params", help="TOML parameter file (see disph.config for every key)")
-    run.add_argument("--scheme", choices=["ssph", "disph"], help="hydro scheme")
-    run.add_argument("--resolution", type=int, help="particles per unit length of the reference state")
-    run.add_argument("--t-end", type=float, help="end time (problem units)")
-    run.add_argument("--output", help="output folder (default: output)")
-    run.add_argument("--conductivity", type=float, metavar="ALPHA_MAX",
-                     help="switch artificial conductivity on with this alpha_AC,max")
-    run.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                     help="override one parameter, e.g. --set viscosity.alpha_min=0.05")
-    run.add_argument("--quiet", action="store_true", help="no progress bar")
-    run.add_argument("--restart", action="store_true", help="continue an --ics run from its checkpoint")
-    _add_ics_arguments(run)
-
+    _add_run_parser(sub)
     demo = sub.add_parser("demo", help="the built-in default comparison of SSPH and DISPH")
     demo.add_argument("--output", default="demo", help="output folder (default: demo)")
     demo.add_argument("--resolution", type=int, default=32, help="resolution of the square (default 32)")
-
     sub.add_parser("warmup", help="compile every numba kernel once (cached for later runs)")
-
-    sb_run = sub.add_parser(
-        "santa-barbara", help="the main job: Santa Barbara cluster with SSPH and DISPH, then the comparison",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        description="Make Santa Barbara ICs, run each scheme from z = 63 to z = 0 (physical coordinates, vacuum "
-                    "boundary, tree gravity, block steps with the limiter), write snapshots and checkpoints, then "
-                    "analyse the runs (R200, M200, gas fraction, profiles, entropy core) into OUTPUT/comparison.")
-    sb_run.add_argument("--grid-size", type=int,
-                        help="IC lattice per dimension (power of two; default 16: ~2x2100 particles, minutes)")
-    sb_run.add_argument("--schemes", default="ssph,disph",
-                        help="comma-separated: ssph, disph, or ssph+ac<ALPHA> (e.g. ssph+ac1); default ssph,disph")
-    sb_run.add_argument("--seed", type=int, help="random seed of the ICs (default 2016)")
-    sb_run.add_argument("--softening-grid-size", type=int, metavar="N",
-                        help="mixed resolution: softenings of the N^3 set (seed §3.1; N < grid size: high mass, "
-                             "low spatial resolution; N > grid size: low mass, high spatial resolution)")
-    sb_run.add_argument("--z-end", type=float, help="final redshift (default 0)")
-    sb_run.add_argument("--output", default="santa_barbara", help="output folder (one subfolder per scheme)")
-    sb_run.add_argument("--params", help="TOML file with a [santa_barbara] table (keys: SantaBarbaraConfig)")
-    sb_run.add_argument("--restart", action="store_true", help="continue each scheme from its checkpoint")
-    sb_run.add_argument("--no-analysis", action="store_true", help="skip the comparison report")
-    sb_run.add_argument("--quiet", action="store_true", help="no progress bar")
-    _add_ics_arguments(sb_run)
-
+    _add_santa_barbara_parser(sub)
     analyze = sub.add_parser("analyze", help="cluster analysis and comparison figures of finished runs",
                              description="Centre, R200, M200, gas fraction, profiles, entropy core, maps and clumps "
                                          "of every snapshot of every run; overlay figures and summary.json/csv.")
     from .analysis import add_analyze_arguments
 
     add_analyze_arguments(analyze)
+    _add_ics_parser(sub)
+    return parser
+
+
+def _add_run_parser(sub) -> None:
+    from .config import RUN_TABLES, tables_help
+    from .hydro import schemes
+    from .ics import problems
+
+    names = ", ".join(problems.names())
+    run = sub.add_parser("run", help="run a built-in test problem", epilog=tables_help(RUN_TABLES),
+                         formatter_class=argparse.RawDescriptionHelpFormatter,
+                         description="Run a built-in problem and write snapshots, checkpoints and run.json. "
+                                     f"Problems: {names}.")
+    run.add_argument("problem", nargs="?", help=names)
+    run.add_argument("--params", help="TOML parameter file (keys below; docs/parameters.md)")
+    run.add_argument("--scheme", choices=schemes.names(), help="hydro scheme")
+    run.add_argument("--resolution", type=int, help="particles per unit length of the reference state")
+    run.add_argument("--t-end", type=float, help="end time (problem units)")
+    run.add_argument("--output", help="output folder (default: output)")
+    run.add_argument("--conductivity", type=float, metavar="ALPHA_MAX",
+                     help="switch artificial conductivity on with this alpha_AC,max")
+    run.add_argument("--set", action="append", default=[], metavar="TABLE.KEY=VALUE",
+                     help="override one parameter, e.g. --set viscosity.alpha_min=0.05")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--restart", action="store_true",
+                     help="continue the run in --output from its checkpoint (its parameters are the checkpoint's)")
+    _add_ics_arguments(run)
+
+
+def _add_santa_barbara_parser(sub) -> None:
+    from .config import SANTA_BARBARA_TABLES, tables_help
+    from .cosmological_run import MAIN_JOB_SCHEMES
+    from .hydro import schemes
+
+    sb_run = sub.add_parser(
+        "santa-barbara", help="the main job: Santa Barbara cluster with SSPH and DISPH, then the comparison",
+        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=tables_help(SANTA_BARBARA_TABLES),
+        description="Make Santa Barbara ICs, run each scheme from z = 63 to z = 0 (physical coordinates, vacuum "
+                    "boundary, tree gravity, block steps with the limiter), write snapshots and checkpoints, then "
+                    "analyse the runs (R200, M200, gas fraction, profiles, entropy core) into OUTPUT/comparison.")
+    sb_run.add_argument("--grid-size", type=int,
+                        help="IC lattice per dimension (power of two; default 16: ~2x2100 particles, minutes)")
+    default = ",".join(MAIN_JOB_SCHEMES)
+    sb_run.add_argument("--schemes", default=default,
+                        help=f"comma-separated: {', '.join(schemes.names())}, each optionally +ac<ALPHA> for "
+                             f"artificial conductivity (e.g. {MAIN_JOB_SCHEMES[0]}+ac1); default {default}")
+    sb_run.add_argument("--seed", type=int, help="random seed of the ICs (default 2016)")
+    sb_run.add_argument("--softening-grid-size", type=int, metavar="N",
+                        help="mixed resolution: softenings of the N^3 set (seed §3.1; N < grid size: high mass, "
+                             "low spatial resolution; N > grid size: low mass, high spatial resolution)")
+    sb_run.add_argument("--z-end", type=float, help="final redshift (default 0)")
+    sb_run.add_argument("--output", default="santa_barbara", help="output folder (one subfolder per scheme)")
+    sb_run.add_argument("--params", help="TOML file with [santa_barbara] and [initial_conditions] tables (keys below)")
+    sb_run.add_argument("--restart", action="store_true", help="continue each scheme from its checkpoint")
+    sb_run.add_argument("--no-analysis", action="store_true", help="skip the comparison report")
+    sb_run.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_ics_arguments(sb_run)
+
+
+def _add_ics_parser(sub) -> None:
+    from .ics.santa_barbara import SB_DEFAULTS
 
     ics = sub.add_parser("ics", help="make or convert initial conditions")
     ics_sub = ics.add_subparsers(dest="ics_kind", metavar="KIND", required=True)
-    from .ics.santa_barbara import SB_DEFAULTS
-
     sb = ics_sub.add_parser("santa-barbara", help="constrained SCDM Santa Barbara cluster ICs (theory.md §8)",
                             description="Gaussian random field with a peak of the 10 Mpc-smoothed field at the centre "
                                         "of a 64 Mpc box (delta_G(z=0) = 1.31 = 2.35 sigma of the box's modes by "
@@ -197,12 +218,10 @@ def _build_parser() -> argparse.ArgumentParser:
     gadget.add_argument("input", help="GADGET file or multi-file prefix")
     gadget.add_argument("--length-unit-kpc-over-h", type=float, help="file length unit in kpc/h (1000 for Mpc/h)")
     gadget.add_argument("-o", "--output", required=True, help="HDF5 file to write")
-    return parser
 
 
 def _cmd_run(args) -> int:
     from .config import RunParameters, apply_override, load_parameters
-    from .runner import run_problem
 
     params = load_parameters(args.params) if args.params else RunParameters()
     if args.problem:
@@ -225,37 +244,21 @@ def _cmd_run(args) -> int:
         params.initial_conditions = dataclasses.replace(params.initial_conditions, **ics_options,
                                                         **({"file": args.ics} if args.ics else {}))
     if params.initial_conditions.file is not None:
-        return _run_ics_file(params, progress=not args.quiet, restart=args.restart)
-    if args.restart:
-        raise ValueError("--restart: built-in problems run in one go; it continues --ics runs only")
+        from .cosmological_run import config_from_run_parameters, run_santa_barbara
+
+        config = config_from_run_parameters(params)
+        return _report(lambda: run_santa_barbara(config, progress=not args.quiet, restart=args.restart))
+    from .runner import run_problem
+
+    return _report(lambda: run_problem(params, progress=not args.quiet, restart=args.restart))
+
+
+def _report(start_run) -> int:
+    """Run ``start_run()``; print where it wrote, or the stop and its exit status."""
     from .interrupts import RunInterrupted
 
     try:
-        out = run_problem(params, progress=not args.quiet)
-    except RunInterrupted as stop:
-        print(f"disph run: {stop}", file=sys.stderr)
-        return stop.exit_status
-    print(f"wrote {out}")
-    return 0
-
-
-def _run_ics_file(params, progress: bool, restart: bool = False) -> int:
-    """``disph run --ics FILE``: the file's particles from its redshift to z_end, vacuum boundary, tree gravity."""
-    from .cosmological_run import SantaBarbaraConfig, run_santa_barbara
-    from .interrupts import RunInterrupted
-
-    ic = params.initial_conditions
-    conductivity = params.conductivity_params()
-    neighbours = params.neighbours
-    config = SantaBarbaraConfig(
-        scheme=params.hydro.scheme, courant=params.time.courant, acceleration_eta=params.time.acceleration_eta,
-        limiter=params.time.limiter, theta=params.gravity.theta, output=params.output.directory,
-        conductivity_alpha_max=conductivity.alpha_max if conductivity.enabled else None,
-        neighbours=float(neighbours.get("target", 128.0)), neighbour_tolerance=float(neighbours.get("tolerance", 8.0)),
-        z_end=ic.z_end, output_redshifts=ic.output_redshifts, ics=ic.file, ics_options=ic.reader_options(),
-    )
-    try:
-        out = run_santa_barbara(config, progress=progress, restart=restart)
+        out = start_run()
     except RunInterrupted as stop:
         print(f"disph run: {stop}", file=sys.stderr)
         return stop.exit_status

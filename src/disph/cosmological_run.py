@@ -7,18 +7,20 @@ Units: kpc, km/s, Msun (``disph.units.ASTRO_UNITS``); times are EdS cosmic times
 from __future__ import annotations
 
 import dataclasses
-import json
-import time as _time
-from dataclasses import dataclass, field
+from dataclasses import field
 from pathlib import Path
 
 import numpy as np
 
-from . import __version__, cosmology, thermo
+from . import cosmology, thermo
+from .config import PARAMETER_SPECS, check_table, schema_dataclass
 from .constants import DEFAULT_H
+from .driver import RunPlan, resume, run
 from .gravity.solver import TreeGravity
 from .hydro.conductivity import ConductivityParams
 from .hydro.engine import HydroConfig
+from .hydro.schemes import disph as disph_scheme
+from .hydro.schemes import ssph as ssph_scheme
 from .hydro.viscosity import ViscosityParams
 from .ics.santa_barbara import (
     SB_DEFAULTS,
@@ -26,14 +28,16 @@ from .ics.santa_barbara import (
     make_santa_barbara_ics,
     validate_grid_size,
 )
-from .interrupts import RunInterrupted, SignalStop, StopRequest
-from .io.checkpoint import load_checkpoint, save_checkpoint
 from .io.snapshot import write_snapshot
-from .neighbours import NeighbourSettings
+from .neighbours import DEFAULT_NEIGHBOURS, NeighbourSettings
 from .particles import make_dark_matter, make_gas
-from .progress import ProgressBar
 from .simulation import Simulation, TimeSettings
 from .units import ASTRO_UNITS, MYR_PER_TIME_UNIT
+
+RUN_KIND = "cosmological"
+
+MAIN_JOB_SCHEMES = (ssph_scheme.NAME, disph_scheme.NAME)
+"""The schemes of ``disph santa-barbara`` by default: the paper's comparison."""
 
 PAPER_REDSHIFTS = (3.0, 2.0, 1.0, 0.75, 0.70, 0.63, 0.52, 0.5)
 """Epochs of the seed paper's figures; every ~130 Myr from z = 0.12 to 0 is added by default."""
@@ -48,63 +52,23 @@ def default_output_redshifts(h: float = DEFAULT_H, late_spacing_myr: float = 130
     return sorted(set(PAPER_REDSHIFTS) | {round(z, 6) for z in late} | {0.0}, reverse=True)
 
 
-@dataclass
+@schema_dataclass("santa_barbara")
 class SantaBarbaraConfig:
-    """Everything that defines one Santa Barbara run (keys of the [santa_barbara] TOML table).
+    """Everything that defines one Santa Barbara run: the keys of the [santa_barbara] TOML table
+    (fields, defaults, units and ranges: :data:`disph.config.PARAMETER_SPECS`, listed in
+    docs/parameters.md), then ``ics_options``, the [initial_conditions] keys that read ``ics``.
 
-    ``grid_size``: particles per dimension of the IC lattice (2 x ~0.52 N^3 particles in
-    the sphere); ``scheme``: ``"ssph"`` or ``"disph"``; ``conductivity_alpha_max``: switch on
-    artificial conductivity with this alpha_AC,max (None = off); ``peak_overdensity_z0``:
-    smoothed linear overdensity of the central peak at z = 0 (theory.md §8.1: 1.31, i.e.
-    0.0204 at z = 63; 2.35 sigma of the box's modes), or ``peak_height`` in sigma of the box's
-    modes instead (3.0: a true 3 sigma peak; give one of the two); ``softening_grid_size``: take
-    the softenings of this lattice's resolution (None = ``grid_size``) for the seed's mixed runs:
-    more particles than the softening's lattice is high mass / low spatial resolution, fewer is
-    low mass / high spatial resolution (seed §3.1, Table 1); IC defaults come from
-    :data:`disph.ics.santa_barbara.SB_DEFAULTS`; ``output_redshifts``: None = :func:`default_output_redshifts`;
-    softenings in physical kpc (None = 20/10 kpc x 128/N), held fixed in physical units
-    below ``softening_physical_below_z`` and fixed in comoving units above it (so that at
-    z = 63 they stay below the particle spacing; set it to ``z_start`` for softenings
-    physical throughout); ``max_step_fraction``: largest
-    step as a fraction of cosmic time (theory.md §7.2); ``fast``: separate gravity and hydro
-    steps for the gas (FAST, Saitoh & Makino 2010, as the seed's SB runs, §3.2; theory.md §7.5);
-    ``checkpoint_minutes``: wall time between checkpoints (besides the one written at every
-    snapshot).  ``ics``: an IC file (disph, GADGET binary or GADGET/SWIFT HDF5, see
-    :mod:`disph.io.initial_conditions`) to run instead of generating the ICs, read with
-    ``ics_options`` (the [initial_conditions] keys); ``z_start`` and ``grid_size`` then come
-    from the file.
+    Softenings are in physical kpc, held fixed in physical units below
+    ``softening_physical_below_z`` and fixed in comoving units above it (so that at z = 63 they
+    stay below the particle spacing); ``softening_grid_size`` takes the softenings of that
+    lattice's resolution for the seed's mixed runs (seed §3.1, Table 1).  With ``ics``,
+    ``z_start`` and ``grid_size`` come from the file.
     """
 
-    grid_size: int = SB_DEFAULTS.grid_size
-    seed: int = SB_DEFAULTS.seed
-    scheme: str = "disph"
-    conductivity_alpha_max: float | None = None
-    z_start: float = SB_DEFAULTS.z_start
-    z_end: float = 0.0
-    peak_overdensity_z0: float | None = SB_DEFAULTS.peak_overdensity_z0
-    peak_height: float | None = SB_DEFAULTS.peak_height
-    softening_grid_size: int | None = None
-    output_redshifts: list | None = None
-    softening_dm: float | None = None
-    softening_gas: float | None = None
-    theta: float = 0.5
-    courant: float = 0.15
-    acceleration_eta: float = 0.025
-    max_step_fraction: float = 0.02
-    limiter: bool = True
-    fast: bool = True
-    neighbours: float = 128.0
-    neighbour_tolerance: float = 8.0
-    softening_physical_below_z: float = 3.0
-    checkpoint_minutes: float = 10.0
-    output: str = "santa_barbara"
-    ics: str | None = None
     ics_options: dict = field(default_factory=dict)
 
     def __post_init__(self):
         _check_config_values(self)
-        if self.scheme not in ("ssph", "disph"):
-            raise ValueError(f"scheme must be 'ssph' or 'disph', got {self.scheme!r}")
         if self.z_end < 0 or self.z_end >= self.z_start:
             raise ValueError(f"need 0 <= z_end < z_start, got z_end={self.z_end}, z_start={self.z_start}")
         if self.softening_grid_size is not None:
@@ -131,7 +95,6 @@ class SantaBarbaraConfig:
 
 def _check_config_values(config: SantaBarbaraConfig) -> None:
     """Type and range of every field that has a spec in :data:`disph.config.PARAMETER_SPECS`."""
-    from .config import PARAMETER_SPECS, check_table
 
     values = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)}
     checked = check_table("santa_barbara", values, PARAMETER_SPECS["santa_barbara"], known_only=True)
@@ -209,8 +172,6 @@ def initial_conditions_for(config: SantaBarbaraConfig):
     redshifts = config.output_redshifts
     if redshifts is not None:
         redshifts = [z for z in redshifts if z <= ics.redshift]
-    from .config import PARAMETER_SPECS
-
     # the lattice only names the run here (softenings are set): keep the config's if the file's is no SB size
     lattice = ics.grid_size if PARAMETER_SPECS["santa_barbara"]["grid_size"].accepts(ics.grid_size) else None
     config = dataclasses.replace(config, z_start=float(ics.redshift), grid_size=lattice or config.grid_size,
@@ -245,32 +206,8 @@ def simulation_from_ics(ics, config: SantaBarbaraConfig) -> Simulation:
     return sim
 
 
-def _write_text_atomically(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-
-
-def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart: bool = False,
-                      max_steps: int | None = None) -> Path:
-    """Run (or continue, with ``restart``) one Santa Barbara simulation; returns its output folder.
-
-    Writes ``snapshot_NNNN.hdf5`` at the output redshifts, ``checkpoint.hdf5`` (atomically)
-    after every snapshot, every ``checkpoint_minutes`` of wall time and on SIGINT/SIGTERM, and
-    ``run.json`` with the energy budget and timings per step.  A signal raises
-    :class:`RunInterrupted` once the checkpoint and run.json are written.
-    """
-    out = Path(config.output)
-    out.mkdir(parents=True, exist_ok=True)
-    checkpoint = out / "checkpoint.hdf5"
-    h = SB_DEFAULTS.h
-    if restart:
-        sim, metadata = load_checkpoint(checkpoint)
-        saved = metadata.get("config", {})
-        config = SantaBarbaraConfig(**{**saved, "output": str(out)})
-    else:
-        ics, config = initial_conditions_for(config)
-        sim = simulation_from_ics(ics, config)
+def _output_schedule(config: SantaBarbaraConfig, h: float) -> tuple[list[float], list[float], float]:
+    """Snapshot times, further synchronisation points and the end time (cosmic time, run units)."""
     redshifts = config.output_redshifts if config.output_redshifts is not None else default_output_redshifts(h)
     redshifts = [z for z in redshifts if config.z_end <= z <= config.z_start]
     output_times = [float(cosmology.cosmic_time(z, h)) for z in redshifts]
@@ -278,62 +215,75 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
     # Short segments keep the step ceiling (a fraction of cosmic time) current: about 25 per e-fold.
     t_start = float(cosmology.cosmic_time(config.z_start, h))
     grid = np.exp(np.arange(np.log(t_start), np.log(t_end), 0.04))[1:]
-    segment_times = sorted(set(output_times) | set(float(t) for t in grid))
-    output_index = {t: k for k, t in enumerate(output_times)}
-    metadata = {"config": dataclasses.asdict(config), "code_version": __version__}
+    return output_times, [float(t) for t in grid], t_end
+
+
+def santa_barbara_plan(config: SantaBarbaraConfig) -> RunPlan:
+    """The driver's plan of a Santa Barbara run (``config`` made consistent with its ICs): comoving
+    outputs at the output redshifts, the softening schedule at every synchronisation point."""
+    h = SB_DEFAULTS.h
+    output_times, sync_times, t_end = _output_schedule(config, h)
     cosmo = {"h": h, "Omega_m": 1.0, "Omega_b": 0.1, "Omega_lambda": 0.0}
-    written = []
+    flat_parameters = {k: str(v) for k, v in dataclasses.asdict(config).items()}
 
-    def on_output(s: Simulation, index: int) -> None:
-        t = segment_times[index]
-        z = max(0.0, float(cosmology.redshift_of_time(s.time, h)))
-        apply_softening(s, config, z)  # piecewise constant over each short segment
-        if t not in output_index:
-            return
-        a = 1.0 / (1.0 + z)
-        path = out / f"snapshot_{output_index[t]:04d}.hdf5"
-        write_snapshot(path, time=s.time, redshift=z, scale_factor=a, gas=_gas_fields(s, h, z), dm=_dm_fields(s),
-                       units=ASTRO_UNITS, cosmology=cosmo,
-                       parameters={k: str(v) for k, v in dataclasses.asdict(config).items()},
+    def redshift(t: float) -> float:
+        return max(0.0, float(cosmology.redshift_of_time(t, h)))
+
+    def write(s: Simulation, path: Path) -> None:
+        z = redshift(s.time)
+        write_snapshot(path, time=s.time, redshift=z, scale_factor=1.0 / (1.0 + z), gas=_gas_fields(s, h, z),
+                       dm=_dm_fields(s), units=ASTRO_UNITS, cosmology=cosmo, parameters=flat_parameters,
                        scheme_name=config.label)
-        written.append(path)
-        write_checkpoint(s)
 
-    bar = None
-    if progress:
-        t_first = sim.history[0].time if sim.history else sim.time
-        bar = ProgressBar(t_first, t_end, lambda t: cosmology.redshift_of_time(t, h), sim.history)
-    last_checkpoint = _time.perf_counter()
+    return RunPlan(
+        output=Path(config.output), t_end=t_end, output_times=output_times, sync_times=sync_times,
+        write_snapshot=write, metadata={"kind": RUN_KIND, "parameters": dataclasses.asdict(config)},
+        on_sync=lambda s: apply_softening(s, config, redshift(s.time)),  # piecewise constant over each segment
+        redshift_of_time=lambda t: cosmology.redshift_of_time(t, h), checkpoint_minutes=config.checkpoint_minutes,
+        summary={"label": config.label, "scheme": config.scheme},
+    )
 
-    def write_checkpoint(s: Simulation) -> None:
-        nonlocal last_checkpoint
-        save_checkpoint(checkpoint, s, metadata)
-        last_checkpoint = _time.perf_counter()
 
-    def on_step(s: Simulation) -> None:
-        if bar is not None:
-            bar.update(s.time, s.history[-1].wall_seconds)
-        due = _time.perf_counter() - last_checkpoint > 60.0 * config.checkpoint_minutes
-        if due or stop.requested:
-            write_checkpoint(s)
-        if stop.requested:
-            raise StopRequest
+def restored_run(output) -> tuple[Simulation, SantaBarbaraConfig]:
+    """The Simulation and the config stored in the checkpoint of the Santa Barbara run in ``output``."""
+    sim, metadata = resume(output)
+    if "kind" not in metadata and "config" in metadata:  # a checkpoint written before the one driver
+        metadata = {"kind": RUN_KIND, "parameters": metadata["config"]}
+    if metadata.get("kind") != RUN_KIND:
+        raise ValueError(f"--restart: the checkpoint in {output} is not one of a cosmological run "
+                         f"(kind {metadata.get('kind')!r})")
+    return sim, SantaBarbaraConfig(**{**metadata["parameters"], "output": str(output)})
 
-    with SignalStop() as stop:
-        try:
-            finished = sim.run(t_end, segment_times, on_output=on_output, on_step=on_step, max_steps=max_steps)
-        except StopRequest:
-            finished = False
-        finally:
-            if bar is not None:
-                bar.close()
-    save_checkpoint(checkpoint, sim, metadata)
-    history = [dataclasses.asdict(r) for r in sim.history]
-    _write_text_atomically(out / "run.json", json.dumps({
-        "config": dataclasses.asdict(config), "finished": bool(finished), "steps": sim.step_count,
-        "wall_seconds": sum(r["wall_seconds"] for r in history), "wakeups": sim.wakeups,
-        "snapshots": sorted(str(p.name) for p in out.glob("snapshot_*.hdf5")), "history": history,
-    }, indent=1))
-    if stop.requested and not finished:
-        raise RunInterrupted(stop.signum, checkpoint)
-    return out
+
+def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart: bool = False,
+                      max_steps: int | None = None) -> Path:
+    """Run (or continue, with ``restart``) one Santa Barbara simulation; returns its output folder.
+
+    :func:`disph.driver.run` writes ``snapshot_NNNN.hdf5`` at the output redshifts,
+    ``checkpoint.hdf5`` (atomically) after every snapshot, every ``checkpoint_minutes`` of wall
+    time and on SIGINT/SIGTERM, and ``run.json`` with the energy budget and timings per step.
+    A signal raises :class:`RunInterrupted` once the checkpoint and run.json are written.
+    """
+    if restart:
+        sim, config = restored_run(config.output)
+    else:
+        ics, config = initial_conditions_for(config)
+        sim = simulation_from_ics(ics, config)
+    return run(santa_barbara_plan(config), sim, progress=progress, max_steps=max_steps)
+
+
+def config_from_run_parameters(params) -> SantaBarbaraConfig:
+    """The run of an IC file (``disph run --ics``) from :class:`disph.config.RunParameters`: the file's
+    particles from its redshift to ``z_end``, vacuum boundary, tree gravity."""
+    ic = params.initial_conditions
+    conductivity = params.conductivity_params()
+    neighbours = params.neighbours
+    return SantaBarbaraConfig(
+        scheme=params.hydro.scheme, courant=params.time.courant, acceleration_eta=params.time.acceleration_eta,
+        limiter=params.time.limiter, theta=params.gravity.theta, output=params.output.directory,
+        conductivity_alpha_max=conductivity.alpha_max if conductivity.enabled else None,
+        neighbours=float(neighbours.get("target", DEFAULT_NEIGHBOURS[3][0])),
+        neighbour_tolerance=float(neighbours.get("tolerance", DEFAULT_NEIGHBOURS[3][1])),
+        checkpoint_minutes=params.output.checkpoint_minutes, z_end=ic.z_end, output_redshifts=ic.output_redshifts,
+        ics=ic.file, ics_options=ic.reader_options(),
+    )

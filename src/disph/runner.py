@@ -1,32 +1,31 @@
-"""Wiring of built-in problems, the run loop and snapshot output (used by the CLI)."""
+"""Built-in test problems as runs of :mod:`disph.driver`: the problem's ICs and physics settings
+from :class:`~disph.config.RunParameters`, snapshots evenly spaced in time (dimensionless units)."""
 
 from __future__ import annotations
 
 import dataclasses
-import json
-import time
 from pathlib import Path
 
 import numpy as np
 
-from . import __version__, thermo
-from .config import RunParameters
+from . import driver, thermo
+from .config import RunParameters, parameters_from_dict
 from .hydro.engine import HydroConfig
-from .ics.problems import PROBLEMS, Problem
-from .interrupts import RunInterrupted, SignalStop, StopRequest
-from .io.checkpoint import save_checkpoint
+from .ics import problems
+from .ics.problems import Problem
 from .io.snapshot import write_snapshot
 from .simulation import Simulation, TimeSettings
 from .units import DIMENSIONLESS_UNITS
 
+RUN_KIND = "problem"
+
 
 def make_problem(params: RunParameters) -> Problem:
-    name = params.problem.name
-    if name not in PROBLEMS:
-        raise ValueError(f"unknown problem {name!r}; choose one of {sorted(PROBLEMS)}")
+    """The ICs of ``params.problem`` (name from the problem registry)."""
+    build = problems.get(params.problem.name)
     if params.problem.resolution is None:
-        return PROBLEMS[name](gamma=params.hydro.gamma)
-    return PROBLEMS[name](params.problem.resolution, gamma=params.hydro.gamma)
+        return build(gamma=params.hydro.gamma)
+    return build(params.problem.resolution, gamma=params.hydro.gamma)
 
 
 def gas_snapshot_fields(sim: Simulation) -> dict:
@@ -53,20 +52,13 @@ def gas_snapshot_fields(sim: Simulation) -> dict:
     }
 
 
-def run_problem(params: RunParameters, progress: bool = True) -> Path:
-    """Run a built-in problem with ``params``; write snapshots and a JSON log; return the output folder.
-
-    SIGINT/SIGTERM end the run after the current step with a checkpoint and :class:`RunInterrupted`.
-    """
-    problem = make_problem(params)
-    out = Path(params.output.directory)
-    out.mkdir(parents=True, exist_ok=True)
+def simulation_for_problem(problem: Problem, params: RunParameters) -> Simulation:
+    """The :class:`Simulation` of a built-in problem: its ICs, box and gravity, the run's settings."""
     config = HydroConfig(
         scheme=params.hydro.scheme, kernel=params.hydro.kernel, dim=problem.dim, gamma=problem.gamma,
         periodic=problem.periodic, box_size=problem.box_size, neighbours=params.neighbour_settings(problem.dim),
         viscosity=params.viscosity_params(), conductivity=params.conductivity_params(),
     )
-    t_end = params.time.t_end if params.time.t_end is not None else problem.t_end
     gravity = None
     if problem.gravitational_constant > 0:
         from .gravity.solver import TreeGravity
@@ -77,56 +69,53 @@ def run_problem(params: RunParameters, progress: bool = True) -> Path:
     timestep = TimeSettings(courant=params.time.courant, energy_factor=params.time.energy_factor,
                             acceleration_eta=params.time.acceleration_eta, individual=individual,
                             limiter=params.time.limiter, fast=params.time.fast)
-    sim = Simulation(problem.gas, config, gravity=gravity, timestep=timestep)
+    return Simulation(problem.gas, config, gravity=gravity, timestep=timestep)
+
+
+def problem_plan(params: RunParameters, sim: Simulation) -> driver.RunPlan:
+    """The output schedule and snapshot writer of a built-in problem (``params.time.t_end`` set)."""
+    t_end = params.time.t_end
     n_out = max(params.output.snapshots, 1)
     times = np.linspace(0.0, t_end, n_out) if n_out > 1 else np.array([t_end])
-    flat_parameters = {"problem": problem.name, "scheme": config.scheme, "resolution": str(params.problem.resolution),
-                       "t_end": repr(t_end), "courant": repr(params.time.courant)}
+    hydro = sim.hydro
+    flat_parameters = {"problem": params.problem.name, "scheme": hydro.scheme,
+                       "resolution": str(params.problem.resolution), "t_end": repr(t_end),
+                       "courant": repr(params.time.courant)}
+    box = hydro.box_size + (0.0,) * (3 - len(hydro.box_size)) if hydro.periodic else None
 
-    def on_output(s: Simulation, index: int) -> None:
-        write_snapshot(
-            out / f"snapshot_{index:04d}.hdf5", time=s.time, redshift=0.0, scale_factor=1.0,
-            gas=gas_snapshot_fields(s), dm={}, units=DIMENSIONLESS_UNITS, cosmology=None,
-            parameters=flat_parameters, scheme_name=config.scheme, kernel_name=config.kernel, gamma=config.gamma,
-            box_size=problem.box_size + (0.0,) * (3 - len(problem.box_size)) if problem.periodic else None,
-            dimension=problem.dim, self_gravity=gravity is not None,
-        )
+    def write(s: Simulation, path: Path) -> None:
+        write_snapshot(path, time=s.time, redshift=0.0, scale_factor=1.0, gas=gas_snapshot_fields(s), dm={},
+                       units=DIMENSIONLESS_UNITS, cosmology=None, parameters=flat_parameters,
+                       scheme_name=hydro.scheme, kernel_name=hydro.kernel, gamma=hydro.gamma, box_size=box,
+                       dimension=hydro.dim, self_gravity=s.gravity is not None)
 
-    bar = None
-    if progress:
-        from tqdm import tqdm
+    return driver.RunPlan(
+        output=Path(params.output.directory), t_end=t_end, output_times=[float(t) for t in times],
+        write_snapshot=write, metadata={"kind": RUN_KIND, "parameters": dataclasses.asdict(params)},
+        checkpoint_minutes=params.output.checkpoint_minutes,
+        summary={"problem": params.problem.name, "scheme": hydro.scheme},
+    )
 
-        bar = tqdm(total=t_end, unit="t",
-                   bar_format="{l_bar}{bar}| t={n:.4g}/{total:.4g} [{elapsed}<{remaining}] {postfix}")
 
-    def on_step(s: Simulation) -> None:
-        if bar is not None:
-            bar.n = s.time
-            bar.set_postfix_str(f"step {s.step_count}")
+def run_problem(params: RunParameters, progress: bool = True, restart: bool = False,
+                max_steps: int | None = None) -> Path:
+    """Run a built-in problem with ``params`` (or continue it from its checkpoint with ``restart``:
+    the parameters are the checkpoint's, the output folder ``params.output.directory``); write
+    snapshots, checkpoints and run.json; return the output folder.
 
-    def on_step_or_stop(s: Simulation) -> None:
-        on_step(s)
-        if stop.requested:
-            raise StopRequest
-
-    wall = time.perf_counter()
-    with SignalStop() as stop:
-        try:
-            sim.run(t_end, output_times=times, on_output=on_output, on_step=on_step_or_stop)
-        except StopRequest:
-            pass
-        finally:
-            if bar is not None:
-                bar.close()
-    history = [{"step": r.step, "time": r.time, "dt": r.dt, "kinetic": r.kinetic_energy, "thermal": r.thermal_energy,
-                "potential": r.potential_energy, "wall_s": r.wall_seconds} for r in sim.history]
-    e0, e1 = sim.history[0].total_energy, sim.history[-1].total_energy
-    summary = {"problem": problem.name, "scheme": config.scheme, "particles": len(sim.gas), "steps": sim.step_count,
-               "wall_seconds": time.perf_counter() - wall, "relative_energy_error": abs(e1 - e0) / abs(e0),
-               "code_version": __version__}
-    summary["finished"] = not stop.requested
-    (out / "run.json").write_text(json.dumps({"summary": summary, "history": history}, indent=1))
-    if stop.requested:
-        checkpoint = save_checkpoint(out / "checkpoint.hdf5", sim, {"parameters": dataclasses.asdict(params)})
-        raise RunInterrupted(stop.signum, checkpoint, hint="the state at the stop is kept there and in run.json")
-    return out
+    SIGINT/SIGTERM end the run after the current step with a checkpoint and :class:`RunInterrupted`.
+    """
+    if restart:
+        directory = params.output.directory
+        sim, metadata = driver.resume(directory)
+        if metadata.get("kind") != RUN_KIND:
+            raise ValueError(f"--restart: {directory}/{driver.CHECKPOINT_NAME} is not a checkpoint of a "
+                             f"built-in problem (kind {metadata.get('kind')!r})")
+        params = parameters_from_dict(metadata["parameters"], source=f"{directory}/{driver.CHECKPOINT_NAME}")
+        params.output = dataclasses.replace(params.output, directory=directory)
+    else:
+        problem = make_problem(params)
+        t_end = params.time.t_end if params.time.t_end is not None else problem.t_end
+        params = dataclasses.replace(params, time=dataclasses.replace(params.time, t_end=t_end))
+        sim = simulation_for_problem(problem, params)
+    return driver.run(problem_plan(params, sim), sim, progress=progress, max_steps=max_steps)

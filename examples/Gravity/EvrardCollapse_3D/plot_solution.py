@@ -83,7 +83,8 @@ def main() -> None:
         log = json.loads((args.runs / name / "run.json").read_text())
         hist = log["history"]
         t = np.array([h["time"] for h in hist])
-        kin, therm, pot = (np.array([h[k] for h in hist]) for k in ("kinetic", "thermal", "potential"))
+        kin, therm, pot = (np.array([h[k] for h in hist]) for k in ("kinetic_energy", "thermal_energy",
+                                                                      "potential_energy"))
         total = kin + therm + pot
         for values in (kin, therm, pot, total):
             ax_energy.plot(t, values, style, color=colour, lw=1, label=label if values is kin else None)

@@ -1,0 +1,195 @@
+"""The one run driver: output schedule, snapshots, checkpoints, restarts, progress, signals, run.json.
+
+A kind of run (a built-in test problem, :mod:`disph.runner`; the Santa Barbara job or an IC
+file, :mod:`disph.cosmological_run`) builds its :class:`~disph.simulation.Simulation` and a
+:class:`RunPlan`: when to stop, when to write snapshots, how a snapshot is written, and an
+optional hook called at every synchronisation point (e.g. the softening schedule).
+:func:`run` does the rest, for every kind alike:
+
+* ``snapshot_NNNN.hdf5`` at the output times (written by the plan's writer, atomically);
+* ``checkpoint.hdf5`` (atomically) after every snapshot, every ``checkpoint_minutes`` of wall
+  time, at the end, and on SIGINT/SIGTERM, which then raise :class:`RunInterrupted`
+  (exit status 128 + the signal number);
+* ``run.json``: the parameters, a summary (steps, wall time, energy error, finished) and the
+  step history.
+
+A restart (:func:`resume`) reads the checkpoint, whose ``metadata`` holds the run's parameters,
+so the kind can rebuild its plan, and continues to the same result, bit for bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time as _time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import __version__
+from .interrupts import RunInterrupted, SignalStop, StopRequest
+from .io.checkpoint import load_checkpoint, save_checkpoint
+from .simulation import Simulation
+
+CHECKPOINT_NAME = "checkpoint.hdf5"
+
+
+@dataclass
+class RunPlan:
+    """What a kind of run supplies to :func:`run`.
+
+    ``output``: the run's folder; ``t_end``: end time (run units); ``output_times``: snapshot
+    times, increasing (run units; ``snapshot_k`` is written at ``output_times[k]``);
+    ``write_snapshot(sim, path)``: writes one snapshot; ``metadata``: JSON-able parameters
+    (kept in the checkpoint, from which a restart rebuilds the plan, and in run.json);
+    ``sync_times``: further synchronisation points without a snapshot; ``on_sync(sim)``: called
+    at every synchronisation point (snapshots included) before the snapshot is written;
+    ``redshift_of_time``: cosmic time -> z for cosmological runs (None: not cosmological; it
+    selects the progress bar); ``checkpoint_minutes``: wall time between checkpoints;
+    ``summary``: extra entries of run.json's summary.
+    """
+
+    output: Path
+    t_end: float
+    output_times: Sequence[float]
+    write_snapshot: Callable[[Simulation, Path], None]
+    metadata: dict
+    sync_times: Sequence[float] = ()
+    on_sync: Callable[[Simulation], None] | None = None
+    redshift_of_time: Callable[[float], float] | None = None
+    checkpoint_minutes: float = 10.0
+    summary: dict = field(default_factory=dict)
+
+    @property
+    def checkpoint(self) -> Path:
+        return Path(self.output) / CHECKPOINT_NAME
+
+
+def resume(output) -> tuple[Simulation, dict]:
+    """The Simulation stored in ``output``/checkpoint.hdf5 and the run's metadata."""
+    path = Path(output) / CHECKPOINT_NAME
+    if not path.exists():
+        raise ValueError(f"--restart: no checkpoint {path} (nothing to continue)")
+    return load_checkpoint(path)
+
+
+class _TimeBar:
+    """A terminal bar over run time (non-cosmological runs), with the step count."""
+
+    def __init__(self, t_start: float, t_end: float):
+        from tqdm import tqdm
+
+        self._bar = tqdm(total=t_end, initial=t_start, unit="t",
+                         bar_format="{l_bar}{bar}| t={n:.4g}/{total:.4g} [{elapsed}<{remaining}] {postfix}")
+
+    def update(self, sim: Simulation) -> None:
+        self._bar.n = sim.time
+        self._bar.set_postfix_str(f"step {sim.step_count}")
+
+    def close(self) -> None:
+        self._bar.close()
+
+
+class _CosmicBar:
+    """:class:`disph.progress.ProgressBar` (expected steps, z, ETA) fed from the run."""
+
+    def __init__(self, sim: Simulation, t_end: float, redshift_of_time):
+        from .progress import ProgressBar
+
+        t_first = sim.history[0].time if sim.history else sim.time
+        self._bar = ProgressBar(t_first, t_end, redshift_of_time, sim.history)
+
+    def update(self, sim: Simulation) -> None:
+        self._bar.update(sim.time, sim.history[-1].wall_seconds)
+
+    def close(self) -> None:
+        self._bar.close()
+
+
+def _progress_bar(plan: RunPlan, sim: Simulation):
+    if plan.redshift_of_time is not None:
+        return _CosmicBar(sim, plan.t_end, plan.redshift_of_time)
+    return _TimeBar(sim.time, plan.t_end)
+
+
+def _write_text_atomically(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+class _Outputs:
+    """The output schedule of one run: snapshots and synchronisation points, and the checkpoint cadence."""
+
+    def __init__(self, plan: RunPlan):
+        self.plan = plan
+        self.times = sorted(set(float(t) for t in plan.output_times) | set(float(t) for t in plan.sync_times))
+        self.snapshot_index = {float(t): k for k, t in enumerate(plan.output_times)}
+        self.metadata = {**plan.metadata, "code_version": __version__}
+        self.last_checkpoint = _time.perf_counter()
+
+    def save_checkpoint(self, sim: Simulation) -> None:
+        save_checkpoint(self.plan.checkpoint, sim, self.metadata)
+        self.last_checkpoint = _time.perf_counter()
+
+    def checkpoint_due(self) -> bool:
+        return _time.perf_counter() - self.last_checkpoint > 60.0 * self.plan.checkpoint_minutes
+
+    def on_output(self, sim: Simulation, index: int) -> None:
+        """Called by :meth:`Simulation.run` at every synchronisation point."""
+        if self.plan.on_sync is not None:
+            self.plan.on_sync(sim)
+        k = self.snapshot_index.get(self.times[index])
+        if k is None:
+            return
+        self.plan.write_snapshot(sim, Path(self.plan.output) / f"snapshot_{k:04d}.hdf5")
+        self.save_checkpoint(sim)
+
+
+def _write_run_json(plan: RunPlan, sim: Simulation, finished: bool) -> None:
+    history = [dataclasses.asdict(r) for r in sim.history]
+    e0, e1 = sim.history[0].total_energy, sim.history[-1].total_energy
+    summary = {
+        **plan.summary, "particles": len(sim.gas) + (len(sim.dm) if sim.dm is not None else 0),
+        "steps": sim.step_count, "wall_seconds": sum(r["wall_seconds"] for r in history),
+        "relative_energy_error": abs(e1 - e0) / abs(e0) if e0 != 0 else abs(e1 - e0),
+        "wakeups": sim.wakeups, "finished": bool(finished), "code_version": __version__,
+        "snapshots": sorted(p.name for p in Path(plan.output).glob("snapshot_*.hdf5")),
+    }
+    text = json.dumps({"summary": summary, "parameters": plan.metadata, "history": history}, indent=1)
+    _write_text_atomically(Path(plan.output) / "run.json", text)
+
+
+def run(plan: RunPlan, sim: Simulation, progress: bool = True, max_steps: int | None = None) -> Path:
+    """Run ``sim`` (fresh, or restored by :func:`resume`) to ``plan.t_end``; returns the output folder.
+
+    ``max_steps``: stop (with a checkpoint) once the run has taken this many steps in all.
+    A signal raises :class:`RunInterrupted` once the checkpoint and run.json are written.
+    """
+    out = Path(plan.output)
+    out.mkdir(parents=True, exist_ok=True)
+    outputs = _Outputs(plan)
+    bar = _progress_bar(plan, sim) if progress else None
+
+    def on_step(s: Simulation) -> None:
+        if bar is not None:
+            bar.update(s)
+        if outputs.checkpoint_due() or stop.requested:
+            outputs.save_checkpoint(s)
+        if stop.requested:
+            raise StopRequest
+
+    with SignalStop() as stop:
+        try:
+            finished = sim.run(plan.t_end, outputs.times, on_output=outputs.on_output, on_step=on_step,
+                               max_steps=max_steps)
+        except StopRequest:
+            finished = False
+        finally:
+            if bar is not None:
+                bar.close()
+    outputs.save_checkpoint(sim)
+    _write_run_json(plan, sim, finished)
+    if stop.requested and not finished:
+        raise RunInterrupted(stop.signum, plan.checkpoint)
+    return out
