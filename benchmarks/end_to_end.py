@@ -191,16 +191,16 @@ def _santa_barbara(workdir: Path, scheme: str, fast: bool) -> dict:
     from disph.cosmological_run import SantaBarbaraConfig, run_santa_barbara
 
     captured = {}
-    original = cosmological_run.build_simulation
+    original = cosmological_run.simulation_from_ics
 
-    def recording(config):
-        sim = original(config)
+    def recording(ics, config):
+        sim = original(ics, config)
         if fast:
             sim.timestep.fast = True
         captured["sim"] = sim
         return sim
 
-    cosmological_run.build_simulation = recording
+    cosmological_run.simulation_from_ics = recording
     out = workdir / f"sb32_{scheme}"
     start = time.perf_counter()
     run_santa_barbara(SantaBarbaraConfig(grid_size=32, scheme=scheme, output=str(out)), progress=False)

@@ -99,11 +99,12 @@ def test_name_choices_come_from_the_registries(monkeypatch, capsys):
     assert PARAMETER_SPECS["hydro"]["kernel"].options == tuple(kernels.names())
     assert PARAMETER_SPECS["problem"]["name"].options == tuple(problems.names())
     for name in schemes.names():
-        assert schemes.get(name)[1].NAME == name
+        assert schemes.get(name).NAME == name
     with pytest.raises(ValueError, match="unknown hydro scheme 'nosuch'"):
         schemes.get("nosuch")
     # a scheme registered later is a valid choice at once, in files and on the command line
-    monkeypatch.setitem(schemes.SCHEMES, "toy", schemes.SCHEMES[schemes.names()[0]])
+    registered = schemes.names()
+    monkeypatch.setattr(schemes, "names", lambda: sorted([*registered, "toy"]))
     assert PARAMETER_SPECS["hydro"]["scheme"].accepts("toy")
     with pytest.raises(SystemExit):
         main(["run", "--help"])

@@ -211,13 +211,14 @@ def _run_tables() -> dict[str, dict[str, Spec]]:
     visc, cond, time = ViscosityParams, ConductivityParams, TimeSettings
     return {
         "problem": {
-            "name": Spec("str", choices=problems.names, default=problems.DEFAULT_PROBLEM, doc="built-in problem"),
+            "name": Spec("str", choices=lambda: problems.names(), default=problems.DEFAULT_PROBLEM,
+                         doc="built-in problem"),
             "resolution": Spec("int", "particles per unit length", low=2, high=4096, optional=True,
                                default_doc="the problem's", doc="lattice resolution of the reference state"),
         },
         "hydro": {
-            "scheme": Spec("str", choices=schemes.names, default=_disph_scheme.NAME, doc="hydro scheme"),
-            "kernel": Spec("str", choices=kernels.names, default=kernels.DEFAULT_KERNEL, doc="SPH kernel"),
+            "scheme": Spec("str", choices=lambda: schemes.names(), default=_disph_scheme.NAME, doc="hydro scheme"),
+            "kernel": Spec("str", choices=lambda: kernels.names(), default=kernels.DEFAULT_KERNEL, doc="SPH kernel"),
             "gamma": Spec("float", low=1.0, high=3.0, open_low=True, default=DEFAULT_GAMMA,
                           doc="adiabatic index"),
         },
@@ -314,7 +315,7 @@ def _santa_barbara_table() -> dict[str, Spec]:
         "grid_size": Spec("int", "particles per dimension", **_LATTICE, default=sb.grid_size,
                           doc="IC lattice (2 x ~0.52 N^3 particles in the sphere)"),
         "seed": Spec("int", low=0, high=2**32 - 1, default=sb.seed, doc="random seed of the ICs"),
-        "scheme": Spec("str", choices=schemes.names, default=_disph_scheme.NAME, doc="hydro scheme"),
+        "scheme": Spec("str", choices=lambda: schemes.names(), default=_disph_scheme.NAME, doc="hydro scheme"),
         "conductivity_alpha_max": Spec("float", low=0.0, high=10.0, open_low=True, optional=True,
                                        doc="artificial conductivity with this alpha_AC,max (none: off)"),
         "z_start": Spec("float", low=0.0, high=1000.0, open_low=True, default=sb.z_start,
@@ -391,7 +392,9 @@ def schema_dataclass(table: str):
         annotations = {}
         for key, spec in PARAMETER_SPECS[table].items():
             annotations[key] = _PYTHON_TYPES[spec.kind] + (" | None" if spec.default is None else "")
-            setattr(cls, key, spec.default)
+            default = spec.default
+            setattr(cls, key, field(default_factory=lambda d=default: list(d)) if isinstance(default, list)
+                    else default)
         cls.__annotations__ = {**annotations, **own}
         return dataclass(cls)
 

@@ -95,7 +95,6 @@ class SantaBarbaraConfig:
 
 def _check_config_values(config: SantaBarbaraConfig) -> None:
     """Type and range of every field that has a spec in :data:`disph.config.PARAMETER_SPECS`."""
-
     values = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)}
     checked = check_table("santa_barbara", values, PARAMETER_SPECS["santa_barbara"], known_only=True)
     for name, value in checked.items():

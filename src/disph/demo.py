@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import RunParameters
+from .hydro.schemes import disph, ssph
 from .runner import run_problem
 
 
@@ -25,7 +26,7 @@ def run_demo(output: Path, resolution: int = 32) -> dict:
     output.mkdir(parents=True, exist_ok=True)
     summary = {}
     fig, axes = plt.subplots(2, 3, figsize=(13, 7.5))
-    for scheme, colour in (("ssph", "tab:red"), ("disph", "tab:blue")):
+    for scheme, colour in ((ssph.NAME, "tab:red"), (disph.NAME, "tab:blue")):
         params = RunParameters()
         params.problem.name = "sod"
         params.problem.resolution = 32
@@ -51,7 +52,7 @@ def run_demo(output: Path, resolution: int = 32) -> dict:
         square = run_problem(params)
         snap = read_snapshot(square / "snapshot_0001.hdf5")
         gas = snap.gas
-        ax = axes[1, 0 if scheme == "ssph" else 1]
+        ax = axes[1, 0 if scheme == ssph.NAME else 1]
         sc = ax.scatter(gas.positions[:, 0], gas.positions[:, 1], c=gas.pressure, s=2, vmin=2.0, vmax=3.0,
                         cmap="coolwarm")
         ax.set_title(f"{scheme.upper()} hydrostatic square, t = 1: pressure")

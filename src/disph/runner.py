@@ -110,7 +110,8 @@ def run_problem(params: RunParameters, progress: bool = True, restart: bool = Fa
         sim, metadata = driver.resume(directory)
         if metadata.get("kind") != RUN_KIND:
             raise ValueError(f"--restart: {directory}/{driver.CHECKPOINT_NAME} is not a checkpoint of a "
-                             f"built-in problem (kind {metadata.get('kind')!r})")
+                             f"built-in problem (kind {metadata.get('kind')!r}; an IC-file run continues with "
+                             "--ics FILE --restart)")
         params = parameters_from_dict(metadata["parameters"], source=f"{directory}/{driver.CHECKPOINT_NAME}")
         params.output = dataclasses.replace(params.output, directory=directory)
     else:

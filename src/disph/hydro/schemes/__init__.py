@@ -31,21 +31,25 @@ SCHEMES = {ssph.NAME: (SSPH, ssph), disph.NAME: (DISPH, disph)}
 
 
 def names() -> list[str]:
-    """Every registered scheme name (the choices of the parameter files and the CLI)."""
-    return list(SCHEMES)
+    """Registered scheme names, sorted (the choices of the parameter files and the CLI)."""
+    return sorted(SCHEMES)
 
 
 def get(name: str):
-    """The registry entry of a scheme name; raises ValueError for unknown names."""
+    """The scheme module registered as ``name``; ValueError naming the choices otherwise."""
+    return _entry(name)[1]
+
+
+def _entry(name: str) -> tuple:
     try:
         return SCHEMES[name]
     except KeyError:
-        raise ValueError(f"unknown hydro scheme {name!r}; choose one of {sorted(SCHEMES)}") from None
+        raise ValueError(f"unknown hydro scheme {name!r}; choose one of {names()}") from None
 
 
 def scheme_id(name: str) -> int:
     """Integer id of a scheme name; raises ValueError for unknown names."""
-    return get(name)[0]
+    return _entry(name)[0]
 
 
 @nb.njit(inline="always", cache=True)
