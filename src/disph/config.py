@@ -226,8 +226,9 @@ def _run_tables() -> dict[str, dict[str, Spec]]:
             "target": Spec("float", "neighbours", low=1.0, high=10000.0, default_doc=f"by dimension: {_BY_DIMENSION}",
                            doc="neighbour number (theory.md §1.3)"),
             "tolerance": Spec("float", "neighbours", low=0.0, high=10000.0,
-                              default_doc="3D 8; 1D, 2D 1e-3 x target", doc="allowed deviation from the target"),
-            "mode": Spec("str", choices=("count", "smoothed"), default_doc='3D "count"; 1D, 2D "smoothed"',
+                              default_doc="8 in 3D, 1e-3 x target in 1D and 2D",
+                              doc="allowed deviation from the target"),
+            "mode": Spec("str", choices=("count", "smoothed"), default_doc='"count" in 3D, "smoothed" in 1D and 2D',
                          doc="integer neighbour count, or the kernel-weighted number N_sph"),
             "max_iterations": Spec("int", low=1, high=10000, default=_default_of(NeighbourSettings, "max_iterations"),
                                    doc="Newton-Raphson + bisection iterations of the smoothing-length solver"),
@@ -420,12 +421,18 @@ def parameters_markdown() -> str:
     return "\n".join(lines)
 
 
-def tables_help(tables) -> str:
-    """The keys of ``tables`` with their defaults, for ``--help``."""
-    lines = ["parameter file keys (TOML tables; docs/parameters.md explains each):"]
+def tables_help(tables, width: int = 100) -> str:
+    """The keys of ``tables`` with their defaults, for ``--help`` (lines of at most ``width``)."""
+    lines = ["parameter file keys and defaults (TOML tables; docs/parameters.md explains each):"]
     for table in tables:
-        keys = "; ".join(f"{key} = {spec.default_text()}" for key, spec in PARAMETER_SPECS[table].items())
-        lines.append(f"  [{table}] {keys}")
+        line = f"  [{table}]"
+        for key, spec in PARAMETER_SPECS[table].items():
+            item = f" {key} = {spec.default_text()};"
+            if len(line) + len(item) > width:  # wrap between keys, never inside one
+                lines.append(line)
+                line = "   "
+            line += item
+        lines.append(line.rstrip(";"))
     return "\n".join(lines)
 
 
