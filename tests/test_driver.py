@@ -109,3 +109,17 @@ def test_name_choices_come_from_the_registries(monkeypatch, capsys):
     with pytest.raises(SystemExit):
         main(["run", "--help"])
     assert "toy" in capsys.readouterr().out
+
+
+def test_run_restart_continues_an_ic_file_run_without_naming_the_file(tmp_path):
+    from disph.cosmological_run import SantaBarbaraConfig, run_santa_barbara
+    from disph.io.snapshot import read_snapshot
+
+    out = tmp_path / "sb"
+    config = SantaBarbaraConfig(grid_size=16, output=str(out), z_end=60.0, output_redshifts=[60.0])
+    run_santa_barbara(config, progress=False, max_steps=2)
+    assert not (out / "snapshot_0000.hdf5").exists()
+    assert main(["run", "--restart", "--output", str(out), "--quiet"]) == 0
+    summary = json.loads((out / "run.json").read_text())["summary"]
+    assert summary["finished"] and summary["steps"] > 2 and summary["snapshots"] == ["snapshot_0000.hdf5"]
+    assert abs(read_snapshot(out / "snapshot_0000.hdf5").redshift - 60.0) < 1e-9

@@ -243,14 +243,20 @@ def _cmd_run(args) -> int:
     if args.ics or ics_options:
         params.initial_conditions = dataclasses.replace(params.initial_conditions, **ics_options,
                                                         **({"file": args.ics} if args.ics else {}))
-    if params.initial_conditions.file is not None:
-        from .cosmological_run import config_from_run_parameters, run_santa_barbara
+    from .cosmological_run import RUN_KIND as COSMOLOGICAL
+    from .cosmological_run import SantaBarbaraConfig, config_from_run_parameters, run_santa_barbara
+    from .driver import checkpoint_kind
 
+    directory, progress = params.output.directory, not args.quiet
+    if args.restart and (params.initial_conditions.file is not None or checkpoint_kind(directory) == COSMOLOGICAL):
+        # the parameters are the checkpoint's: the IC file need not be named again
+        return _report(lambda: run_santa_barbara(SantaBarbaraConfig(output=directory), progress, restart=True))
+    if params.initial_conditions.file is not None:
         config = config_from_run_parameters(params)
-        return _report(lambda: run_santa_barbara(config, progress=not args.quiet, restart=args.restart))
+        return _report(lambda: run_santa_barbara(config, progress=progress))
     from .runner import run_problem
 
-    return _report(lambda: run_problem(params, progress=not args.quiet, restart=args.restart))
+    return _report(lambda: run_problem(params, progress=progress, restart=args.restart))
 
 
 def _report(start_run) -> int:

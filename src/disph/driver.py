@@ -28,7 +28,7 @@ from pathlib import Path
 
 from . import __version__
 from .interrupts import RunInterrupted, SignalStop, StopRequest
-from .io.checkpoint import load_checkpoint, save_checkpoint
+from .io.checkpoint import load_checkpoint, load_metadata, save_checkpoint
 from .simulation import Simulation
 
 CHECKPOINT_NAME = "checkpoint.hdf5"
@@ -71,6 +71,15 @@ def resume(output) -> tuple[Simulation, dict]:
     if not path.exists():
         raise ValueError(f"--restart: no checkpoint {path} (nothing to continue)")
     return load_checkpoint(path)
+
+
+def checkpoint_kind(output) -> str | None:
+    """The kind of run (the ``kind`` of its metadata) whose checkpoint is in ``output``."""
+    path = Path(output) / CHECKPOINT_NAME
+    if not path.exists():
+        raise ValueError(f"--restart: no checkpoint {path} (nothing to continue)")
+    metadata = load_metadata(path)
+    return metadata.get("kind", "cosmological" if "config" in metadata else None)
 
 
 class _TimeBar:

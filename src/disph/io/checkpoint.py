@@ -96,6 +96,15 @@ def _particles(group, schema, path) -> ParticleSet:
     return ParticleSet(schema=schema, arrays={k: np.array(group[k]) for k in schema})
 
 
+def load_metadata(path) -> dict:
+    """The driver metadata stored in the checkpoint ``path`` (its particles are not read)."""
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"checkpoint {path} does not exist")
+    with h5py.File(path, "r") as f:
+        return _unjson(json.loads(f.attrs["metadata"]))
+
+
 def load_checkpoint(path) -> tuple[Simulation, dict]:
     """Rebuild the :class:`Simulation` stored in ``path``; returns it and the driver metadata."""
     path = Path(path)
