@@ -31,6 +31,7 @@ from .gravity.solver import TreeGravity
 from .hydro import schemes
 from .hydro.conductivity import ConductivityParams
 from .hydro.schemes import disph as _disph_scheme
+from .hydro.schemes import ssph as _ssph_scheme
 from .hydro.viscosity import ViscosityParams
 from .ics import problems
 from .ics.santa_barbara import SB_DEFAULTS
@@ -402,6 +403,15 @@ def schema_dataclass(table: str):
     return wrap
 
 
+_EXAMPLE_RUN = ("# disph run --params run.toml", "[problem]", f'name = "{problems.DEFAULT_PROBLEM}"', "resolution = 32",
+                "[hydro]", f'scheme = "{_ssph_scheme.NAME}"', "[time]", "t_end = 0.2", "[output]",
+                'directory = "run_output"', "snapshots = 5")
+_EXAMPLE_SANTA_BARBARA = (f"# disph santa-barbara --params sb32.toml --schemes {_ssph_scheme.NAME}+ac1",
+                          "[santa_barbara]",
+                          "grid_size = 32", "z_end = 0.0", "output_redshifts = [3.0, 1.0, 0.5, 0.0]",
+                          "checkpoint_minutes = 30.0")
+
+
 def parameters_markdown() -> str:
     """The parameter reference (docs/parameters.md), generated from :data:`PARAMETER_SPECS`."""
     lines = ["# Parameters", "",
@@ -411,7 +421,8 @@ def parameters_markdown() -> str:
              f"`disph santa-barbara --params FILE` reads {', '.join(f'`[{t}]`' for t in SANTA_BARBARA_TABLES)}. "
              "Every key is optional; unknown tables or keys are errors, and a bad value is a one-line error "
              "naming the key, the value and what is allowed (exit status 2). `--set table.key=value` "
-             "(disph run) overrides one key.", ""]
+             "(disph run) overrides one key.", "", "Examples:", "", "```toml", *_EXAMPLE_RUN, "```", "",
+             "```toml", *_EXAMPLE_SANTA_BARBARA, "```", ""]
     for table, specs in PARAMETER_SPECS.items():
         lines += [f"## `[{table}]`", "", TABLE_DOCS[table], "", "| key | default | allowed | meaning |",
                   "|---|---|---|---|"]

@@ -1,5 +1,5 @@
-"""Stopping a run cleanly on SIGINT/SIGTERM: the drivers finish the current step, write a
-checkpoint and raise :class:`RunInterrupted`, whose ``exit_status`` (128 + signal) the CLI returns."""
+"""Stopping a run cleanly on SIGINT/SIGTERM: the run driver (:mod:`disph.driver`) finishes the current step, writes
+a checkpoint and raises :class:`RunInterrupted`, whose ``exit_status`` (128 + signal) the CLI returns."""
 
 from __future__ import annotations
 
