@@ -137,3 +137,19 @@ def evrard_collapse(resolution: int = 20, gamma: float = 5.0 / 3.0, n_particles:
 PROBLEMS["evrard"] = evrard_collapse
 
 PROBLEMS.update(instabilities.PROBLEMS)
+"""The problem registry: name -> IC builder ``f(resolution, gamma=...) -> Problem``."""
+
+DEFAULT_PROBLEM = "sod"
+
+
+def names() -> list[str]:
+    """Every registered problem name."""
+    return list(PROBLEMS)
+
+
+def get(name: str):
+    """The IC builder of a problem name; raises ValueError for unknown names."""
+    try:
+        return PROBLEMS[name]
+    except KeyError:
+        raise ValueError(f"unknown problem {name!r}; choose one of {sorted(PROBLEMS)}") from None

@@ -30,12 +30,26 @@ DISPH = 1
 SCHEMES = {ssph.NAME: (SSPH, ssph), disph.NAME: (DISPH, disph)}
 
 
+def names() -> list[str]:
+    """Registered scheme names, sorted (the choices of the parameter files and the CLI)."""
+    return sorted(SCHEMES)
+
+
+def get(name: str):
+    """The scheme module registered as ``name``; ValueError naming the choices otherwise."""
+    return _entry(name)[1]
+
+
+def _entry(name: str) -> tuple:
+    try:
+        return SCHEMES[name]
+    except KeyError:
+        raise ValueError(f"unknown hydro scheme {name!r}; choose one of {names()}") from None
+
+
 def scheme_id(name: str) -> int:
     """Integer id of a scheme name; raises ValueError for unknown names."""
-    try:
-        return SCHEMES[name][0]
-    except KeyError:
-        raise ValueError(f"unknown hydro scheme {name!r}; choose one of {sorted(SCHEMES)}") from None
+    return _entry(name)[0]
 
 
 @nb.njit(inline="always", cache=True)
