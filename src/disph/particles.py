@@ -29,7 +29,7 @@ GAS_FIELDS: dict[str, tuple[tuple[int, ...], type]] = {
     "curl_v": ((), np.float64),
     "balsara": ((), np.float64),
     "alpha_cond": ((), np.float64),
-    "force_state": ((2,), np.float64),
+    "force_state": ((2,), np.float64),  # one column per slot of the scheme's STATE (HydroSolver.declare_fields)
     "neighbour_count": ((), np.int64),
     "acceleration_hydro": ((3,), np.float64),
     "acceleration_gravity": ((3,), np.float64),
@@ -103,6 +103,18 @@ class ParticleSet:
         if value.shape != (len(self), *shape):
             raise ValueError(f"field {name!r} must have shape {(len(self), *shape)}, got {value.shape}")
         self.arrays[name] = value
+
+    def declare(self, name: str, shape: tuple[int, ...], dtype) -> None:
+        """Make ``name`` a field of trailing ``shape`` and ``dtype`` (a scheme's own fields):
+        kept as it is when it already has that shape, else (re)allocated as zeros.  The
+        schema is copied, never changed in place."""
+        shape = tuple(shape)
+        array = self.arrays.get(name)
+        if self.schema.get(name) == (shape, dtype) and array is not None and array.shape[1:] == shape:
+            return
+        self.schema = {**self.schema, name: (shape, dtype)}
+        if array is None or array.shape[1:] != shape or array.dtype != dtype:
+            self.arrays[name] = np.zeros((len(self), *shape), dtype=dtype)
 
     def reorder(self, permutation: np.ndarray) -> None:
         """Permute every field: new[k] = old[permutation[k]]."""

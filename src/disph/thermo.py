@@ -1,7 +1,7 @@
 """Gas thermodynamics shared by initial conditions, the run drivers and the analysis (theory.md §0, §8.6).
 
 * ideal gas: P = (gamma - 1) rho u, c = sqrt(gamma (gamma - 1) u) (the numba sound speed
-  used inside the hydro loops is :func:`disph.hydro.eos.sound_speed`);
+  used inside the hydro loops is :func:`disph.hydro.eos.soundspeed`);
 * temperature T = (gamma - 1) mu m_p u / k_B and its inverse;
 * the seed paper's entropy (its Eq. 7, the convention of Frenk et al. 1999),
   s = ln(T[K] / rho[Msun Mpc^-3]^(2/3)).

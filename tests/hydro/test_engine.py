@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 from reference import reference_hydro
 
+from disph.hydro import schemes
 from disph.hydro.conductivity import ConductivityParams
 from disph.hydro.engine import HydroConfig, HydroSolver
-from disph.hydro.schemes import SCHEMES
 from disph.particles import make_gas
 
-SCHEME_NAMES = sorted(SCHEMES)
+SCHEME_NAMES = schemes.names()
 
 
 def random_gas(n, dim, rng, uniform_u=False):

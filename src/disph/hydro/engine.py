@@ -20,9 +20,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
+from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from ..kernels import kernel_dw_over_q, kernel_id, kernel_w
 from ..neighbours import (
@@ -45,44 +47,150 @@ from ..tree import (
 )
 from . import schemes
 from .conductivity import ConductivityParams, conductivity_pair, conductivity_switch
-from .eos import sound_speed
 from .viscosity import ViscosityParams, balsara_factor, viscosity_pair
 
 _LOOP_CACHE: dict = {}
 
 
-@nb.njit(cache=True, parallel=True)
-def _predict_inactive(sid, dim, gamma, active, time, div_v, density_time, density_ref, h_ref, state_ref, u_ref, u,
-                      density, h, state, pressure, density_scheme, soundspeed):
-    """Drift the hydro state of inactive particles to ``time`` (theory.md §7.1): rho and H
-    follow div v (d ln rho/dt = -div v, H ~ rho^(-1/D)), the scheme state follows rho and
-    the predicted u.  Active particles get only the predicted H, as the first guess of the
-    smoothing-length solve (most then need no iteration, e.g. in a Hubble flow)."""
-    for i in nb.prange(active.size):
-        if h_ref[i] <= 0.0:
-            continue  # never evaluated: nothing to drift from
-        x = -div_v[i] * (time - density_time[i])
-        x = min(max(x, -0.7), 0.7)  # at most a factor 2 between density evaluations
-        ratio = math.exp(x)
-        h[i] = h_ref[i] * ratio ** (-1.0 / dim)
-        if active[i]:
-            continue
-        density[i] = density_ref[i] * ratio
-        energy_ratio = u[i] / u_ref[i]
-        s0, s1, p, rho_s = schemes.predict_state(sid, state_ref[i, 0], state_ref[i, 1], density[i], u[i], ratio,
-                                                 energy_ratio, gamma)
-        state[i, 0] = s0
-        state[i, 1] = s1
-        pressure[i] = p
-        density_scheme[i] = rho_s
-        soundspeed[i] = sound_speed(gamma, u[i])
+class NeighbourLists(NamedTuple):
+    """The tree and interaction lists one loop pass runs over (:mod:`disph.tree`): the
+    ``active`` mask, the leaves with their candidate nodes ``nodes[offsets[l]:offsets[l+1]]``,
+    and the nodes' particle ranges and bounding boxes."""
+
+    active: np.ndarray
+    leaves: np.ndarray
+    offsets: np.ndarray
+    nodes: np.ndarray
+    node_start: np.ndarray
+    node_count: np.ndarray
+    bbox_min: np.ndarray
+    bbox_max: np.ndarray
 
 
-def _make_density_loop(sid, kid, dim, periodic, use_balsara):
+class HydroArrays(NamedTuple):
+    """The particle fields the loops read and write (structure of arrays, tree order).
+
+    Inputs: ``x v mass u h alpha_visc``; density pass: ``rho number_density div_v curl_v
+    grad_u pressure density_scheme state soundspeed balsara alpha_cond neighbour_count``
+    (``state`` is the scheme's (N, len(STATE)) force state); force pass: ``acceleration
+    du_dt signal_velocity``."""
+
+    x: np.ndarray
+    v: np.ndarray
+    mass: np.ndarray
+    u: np.ndarray
+    h: np.ndarray
+    alpha_visc: np.ndarray
+    rho: np.ndarray
+    number_density: np.ndarray
+    div_v: np.ndarray
+    curl_v: np.ndarray
+    grad_u: np.ndarray
+    pressure: np.ndarray
+    density_scheme: np.ndarray
+    state: np.ndarray
+    soundspeed: np.ndarray
+    balsara: np.ndarray
+    alpha_cond: np.ndarray
+    neighbour_count: np.ndarray
+    acceleration: np.ndarray
+    du_dt: np.ndarray
+    signal_velocity: np.ndarray
+
+
+class HydroConstants(NamedTuple):
+    """Run constants of the loops: periodic ``box_size`` (3,), ``gamma``, the conductivity's
+    ``alpha_cond_max`` and ``cond_prefactor``, the viscosity's ``beta``, and the scheme's
+    parameters as a tuple of floats (:func:`disph.hydro.schemes.parameters`)."""
+
+    box_size: np.ndarray
+    gamma: float
+    alpha_cond_max: float
+    cond_prefactor: float
+    beta: float
+    scheme: tuple
+
+
+def neighbour_lists(tree, offsets, nodes, active) -> NeighbourLists:
+    """The lists of one loop pass over ``active`` particles."""
+    return NeighbourLists(active, tree.leaves, offsets, nodes, tree.node_start, tree.node_count,
+                          tree.node_bbox_min, tree.node_bbox_max)
+
+
+def hydro_arrays(gas: ParticleSet, number_density: np.ndarray, grad_u: np.ndarray) -> HydroArrays:
+    """The loops' view of ``gas`` (no copies); ``number_density`` and ``grad_u`` are scratch."""
+    return HydroArrays(
+        gas.positions, gas.velocities, gas.masses, gas.internal_energy, gas.smoothing_length, gas.alpha_visc,
+        gas.density, number_density, gas.div_v, gas.curl_v, grad_u, gas.pressure, gas.density_scheme,
+        gas.force_state, gas.soundspeed, gas.balsara, gas.alpha_cond, gas.neighbour_count,
+        gas.acceleration_hydro, gas.du_dt, gas.signal_velocity)
+
+
+def _make_predict_loop(scheme_key, n_state):
     @nb.njit(cache=True, parallel=True)
-    def density_loop(active, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max, x, v, mass, u, h,
-                     box_size, gamma, alpha_cond_max, rho, number_density, div_v, curl_v, grad_u, pressure,
-                     density_scheme, force_state, soundspeed, balsara, alpha_cond, neighbour_count):
+    def predict_inactive(dim, gamma, params, active, time, div_v, density_time, density_ref, h_ref, state_ref,
+                         u_ref, u, density, h, state, pressure, density_scheme, soundspeed):
+        """Drift the hydro state of inactive particles to ``time`` (theory.md §7.1): rho and H
+        follow div v (d ln rho/dt = -div v, H ~ rho^(-1/D)), the scheme state follows rho and
+        the predicted u.  Active particles get only the predicted H, as the first guess of the
+        smoothing-length solve (most then need no iteration, e.g. in a Hubble flow)."""
+        for i in nb.prange(active.size):
+            if h_ref[i] <= 0.0:
+                continue  # never evaluated: nothing to drift from
+            x = -div_v[i] * (time - density_time[i])
+            x = min(max(x, -0.7), 0.7)  # at most a factor 2 between density evaluations
+            ratio = math.exp(x)
+            h[i] = h_ref[i] * ratio ** (-1.0 / dim)
+            if active[i]:
+                continue
+            density[i] = density_ref[i] * ratio
+            energy_ratio = u[i] / u_ref[i]
+            s, p, rho_s = schemes.predict_state(scheme_key, to_fixed_tuple(state_ref[i], n_state), density[i],
+                                                u[i], ratio, energy_ratio, gamma, params)
+            for k in range(n_state):
+                state[i, k] = s[k]
+            pressure[i] = p
+            density_scheme[i] = rho_s
+            soundspeed[i] = schemes.soundspeed(scheme_key, rho_s, u[i], gamma, params)
+
+    return predict_inactive
+
+
+@nb.njit(inline="always", cache=True)
+def _separation(dim, xi0, xi1, xi2, rel_x, rel_y, rel_z, k):
+    """dx = x_i - x_j of candidate k; components beyond dim are zero."""
+    dx0 = xi0 - rel_x[k]
+    dx1 = xi1 - rel_y[k] if dim > 1 else 0.0
+    dx2 = xi2 - rel_z[k] if dim > 2 else 0.0
+    return dx0, dx1, dx2
+
+
+@nb.njit(inline="always", cache=True)
+def _finish_kinematics(use_balsara, dim, h_i, u_i, rho_i, hd2, dvx, cx, cy, cz, gx, gy, gz, c_i, alpha_cond_max):
+    """div v, |curl v|, |grad u| from the raw sums (theory.md §4.3, §5), the Balsara factor and
+    the conductivity switch."""
+    div_v = -dvx * hd2 / rho_i
+    curl = math.sqrt(cx * cx + cy * cy + cz * cz) * hd2 / rho_i
+    gnorm = math.sqrt(gx * gx + gy * gy + gz * gz) * hd2 / rho_i
+    balsara = balsara_factor(div_v, curl, c_i, h_i) if use_balsara else 1.0
+    return div_v, curl, gnorm, balsara, conductivity_switch(h_i, gnorm, u_i, alpha_cond_max)
+
+
+def _make_density_loop(scheme_key, n_state, kid, dim, periodic, use_balsara):
+    # The scheme's calls stay in this body: they resolve the closure's scheme key at compile
+    # time, which a module-level helper would not see (and a closure helper would defeat the cache).
+    @nb.njit(cache=True, parallel=True)
+    def density_loop(lists, arrays, constants):
+        active, leaves, offsets, nodes = lists.active, lists.leaves, lists.offsets, lists.nodes
+        node_start, node_count, bbox_min, bbox_max = lists.node_start, lists.node_count, lists.bbox_min, lists.bbox_max
+        x, v, mass, u, h = arrays.x, arrays.v, arrays.mass, arrays.u, arrays.h
+        rho, number_density, state = arrays.rho, arrays.number_density, arrays.state
+        div_v, curl_v, grad_u, balsara, alpha_cond = (arrays.div_v, arrays.curl_v, arrays.grad_u, arrays.balsara,
+                                                      arrays.alpha_cond)
+        pressure, density_scheme, soundspeed = arrays.pressure, arrays.density_scheme, arrays.soundspeed
+        neighbour_count = arrays.neighbour_count
+        box_size, gamma, params, alpha_cond_max = (constants.box_size, constants.gamma, constants.scheme,
+                                                   constants.alpha_cond_max)
         for li in nb.prange(leaves.size):
             leaf = leaves[li]
             lo = node_start[leaf]
@@ -94,12 +202,10 @@ def _make_density_loop(sid, kid, dim, periodic, use_balsara):
                 continue
             r2_buf = np.empty(m)
             within = np.empty(m, dtype=np.int64)
-            dx = np.zeros(3)  # components beyond dim stay zero
             for i in range(lo, hi):
                 if not active[i]:
                     continue
                 h_i = h[i]
-                h2 = h_i * h_i
                 hinv = 1.0 / h_i
                 xi0 = x[i, 0] - centre[0]
                 xi1 = x[i, 1] - centre[1]
@@ -109,8 +215,7 @@ def _make_density_loop(sid, kid, dim, periodic, use_balsara):
                 n_i = 0.0
                 drho = 0.0
                 dn = 0.0
-                a0 = 0.0
-                a1 = 0.0
+                acc = schemes.density_init(scheme_key)
                 dvx = 0.0  # sum m_j v_ij . dx F  (F = dW/dr / r without H power)
                 cx = 0.0
                 cy = 0.0
@@ -118,18 +223,12 @@ def _make_density_loop(sid, kid, dim, periodic, use_balsara):
                 gx = 0.0
                 gy = 0.0
                 gz = 0.0
-                count = compact_within(r2_buf, m, h2, within)
+                count = compact_within(r2_buf, m, h_i * h_i, within)
                 for t in range(count):
                     k = within[t]
-                    r2 = r2_buf[k]
                     j = index[k]
-                    dx[0] = xi0 - rel_x[k]
-                    if dim > 1:
-                        dx[1] = xi1 - rel_y[k]
-                    if dim > 2:
-                        dx[2] = xi2 - rel_z[k]
-                    r = math.sqrt(r2)
-                    q = r * hinv
+                    dx0, dx1, dx2 = _separation(dim, xi0, xi1, xi2, rel_x, rel_y, rel_z, k)
+                    q = math.sqrt(r2_buf[k]) * hinv
                     w = kernel_w(kid, dim, q)
                     w_over_q = kernel_dw_over_q(kid, dim, q)
                     dwh = dim * w + q * q * w_over_q  # = D w + q w'(q)
@@ -138,59 +237,74 @@ def _make_density_loop(sid, kid, dim, periodic, use_balsara):
                     n_i += w
                     drho += m_j * dwh
                     dn += dwh
-                    a0, a1 = schemes.density_pair(sid, a0, a1, m_j, u[j], w, dwh)
+                    acc = schemes.density_pair(scheme_key, acc, m_j, u[j], w, dwh)
                     # grad W = dx w'(q)/(q H^(D+2)); the self pair has dx = 0 and adds nothing
                     f = m_j * w_over_q
                     vx = v[i, 0] - v[j, 0]
                     vy = v[i, 1] - v[j, 1]
                     vz = v[i, 2] - v[j, 2]
-                    dvx += f * (vx * dx[0] + vy * dx[1] + vz * dx[2])
+                    dvx += f * (vx * dx0 + vy * dx1 + vz * dx2)
                     if dim > 1:
-                        cx += f * (vy * dx[2] - vz * dx[1])
-                        cy += f * (vz * dx[0] - vx * dx[2])
-                        cz += f * (vx * dx[1] - vy * dx[0])
+                        cx += f * (vy * dx2 - vz * dx1)
+                        cy += f * (vz * dx0 - vx * dx2)
+                        cz += f * (vx * dx1 - vy * dx0)
                     du = f * (u[j] - u[i])
-                    gx += du * dx[0]
-                    gy += du * dx[1]
-                    gz += du * dx[2]
+                    gx += du * dx0
+                    gy += du * dx1
+                    gz += du * dx2
                 hd = hinv ** dim
                 hd1 = hd * hinv
-                hd2 = hd1 * hinv
                 rho_i *= hd
                 n_i *= hd
-                drho_dh = -drho * hd1  # theory.md §2: d rho/dH = -(1/H^(D+1)) sum m_j [D w + q w']
-                dn_dh = -dn * hd1
                 rho[i] = rho_i
                 number_density[i] = n_i
                 neighbour_count[i] = count
-                p_i, dens_i, s0, s1 = schemes.density_finish(
-                    sid, a0 * hd, -a1 * hd1, rho_i, n_i, drho_dh, dn_dh, mass[i], u[i], h_i, dim, gamma
-                )
+                # theory.md §2: d rho/dH = -(1/H^(D+1)) sum m_j [D w + q w']
+                local = schemes.DensityLocal(h_i, dim, mass[i], u[i], rho_i, n_i, -drho * hd1, -dn * hd1, hd, hd1)
+                p_i, dens_i, s_i = schemes.density_finish(scheme_key, acc, local, gamma, params)
                 pressure[i] = p_i
                 density_scheme[i] = dens_i
-                force_state[i, 0] = s0
-                force_state[i, 1] = s1
-                div_v[i] = -dvx * hd2 / rho_i
-                curl = math.sqrt(cx * cx + cy * cy + cz * cz) * hd2 / rho_i
-                curl_v[i] = curl
-                gnorm = math.sqrt(gx * gx + gy * gy + gz * gz) * hd2 / rho_i
-                grad_u[i] = gnorm
-                c_i = sound_speed(gamma, u[i])
+                for s in range(n_state):
+                    state[i, s] = s_i[s]
+                c_i = schemes.soundspeed(scheme_key, dens_i, u[i], gamma, params)
                 soundspeed[i] = c_i
-                if use_balsara:
-                    balsara[i] = balsara_factor(div_v[i], curl, c_i, h_i)
-                else:
-                    balsara[i] = 1.0
-                alpha_cond[i] = conductivity_switch(h_i, gnorm, u[i], alpha_cond_max)
+                div_i, curl_i, grad_u_i, balsara_i, alpha_cond_i = _finish_kinematics(
+                    use_balsara, dim, h_i, u[i], rho_i, hd1 * hinv, dvx, cx, cy, cz, gx, gy, gz, c_i, alpha_cond_max)
+                div_v[i] = div_i
+                curl_v[i] = curl_i
+                grad_u[i] = grad_u_i
+                balsara[i] = balsara_i
+                alpha_cond[i] = alpha_cond_i
 
     return density_loop
 
 
-def _make_force_loop(sid, kid, dim, periodic, use_conductivity):
+@nb.njit(inline="always", cache=True)
+def _support_buffers(dim, h, index, m):
+    """H_j^2, 1/H_j and H_j^-(D+2) of a leaf's m candidates."""
+    h2_buf = np.empty(m)
+    hinv_buf = np.empty(m)
+    hpow_buf = np.empty(m)
+    for k in range(m):
+        h_k = h[index[k]]
+        h2_buf[k] = h_k * h_k
+        hinv_buf[k] = 1.0 / h_k
+        hpow_buf[k] = hinv_buf[k] ** (dim + 2)
+    return h2_buf, hinv_buf, hpow_buf
+
+
+def _make_force_loop(scheme_key, n_state, kid, dim, periodic, use_conductivity):
+    # Long for the same reason as the density loop: the scheme's pair call needs the closure key.
     @nb.njit(cache=True, parallel=True)
-    def force_loop(active, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max, x, v, mass, u, h,
-                   box_size, gamma, beta, cond_prefactor, rho, pressure, force_state, soundspeed, balsara, alpha_visc,
-                   alpha_cond, acceleration, du_dt, signal_velocity):
+    def force_loop(lists, arrays, constants):
+        active, leaves, offsets, nodes = lists.active, lists.leaves, lists.offsets, lists.nodes
+        node_start, node_count, bbox_min, bbox_max = lists.node_start, lists.node_count, lists.bbox_min, lists.bbox_max
+        x, v, mass, u, h, rho = arrays.x, arrays.v, arrays.mass, arrays.u, arrays.h, arrays.rho
+        pressure, state, soundspeed = arrays.pressure, arrays.state, arrays.soundspeed
+        balsara, alpha_visc, alpha_cond = arrays.balsara, arrays.alpha_visc, arrays.alpha_cond
+        acceleration, du_dt, signal_velocity = arrays.acceleration, arrays.du_dt, arrays.signal_velocity
+        box_size, gamma, params = constants.box_size, constants.gamma, constants.scheme
+        beta, cond_prefactor = constants.beta, constants.cond_prefactor
         for li in nb.prange(leaves.size):
             leaf = leaves[li]
             lo = node_start[leaf]
@@ -201,25 +315,15 @@ def _make_force_loop(sid, kid, dim, periodic, use_conductivity):
             if m < 0:
                 continue
             r2_buf = np.empty(m)
-            h2_buf = np.empty(m)
-            hinv_buf = np.empty(m)
-            hpow_buf = np.empty(m)
             within = np.empty(m, dtype=np.int64)
-            for k in range(m):
-                h_k = h[index[k]]
-                h2_buf[k] = h_k * h_k
-                hinv_buf[k] = 1.0 / h_k
-                hpow_buf[k] = hinv_buf[k] ** (dim + 2)
-            dx = np.zeros(3)  # components beyond dim stay zero
+            h2_buf, hinv_buf, hpow_buf = _support_buffers(dim, h, index, m)
             for i in range(lo, hi):
                 if not active[i]:
                     continue
                 h_i = h[i]
-                h2_i = h_i * h_i
                 hi_inv = 1.0 / h_i
                 hi_d2 = hi_inv ** (dim + 2)
-                s0_i = force_state[i, 0]
-                s1_i = force_state[i, 1]
+                state_i = to_fixed_tuple(state[i], n_state)
                 c_i = soundspeed[i]
                 ax = 0.0
                 ay = 0.0
@@ -230,40 +334,34 @@ def _make_force_loop(sid, kid, dim, periodic, use_conductivity):
                 xi1 = x[i, 1] - centre[1]
                 xi2 = x[i, 2] - centre[2]
                 fill_distances(dim, xi0, xi1, xi2, rel_x, rel_y, rel_z, m, r2_buf)
-                count = compact_within_either(r2_buf, h2_buf, m, h2_i, within)
+                count = compact_within_either(r2_buf, h2_buf, m, h_i * h_i, within)
                 for t in range(count):
                     k = within[t]
                     r2 = r2_buf[k]
                     j = index[k]
                     if j == i or r2 == 0.0:
                         continue  # self or coincident: zero kernel gradient
-                    dx[0] = xi0 - rel_x[k]
-                    if dim > 1:
-                        dx[1] = xi1 - rel_y[k]
-                    if dim > 2:
-                        dx[2] = xi2 - rel_z[k]
+                    dx0, dx1, dx2 = _separation(dim, xi0, xi1, xi2, rel_x, rel_y, rel_z, k)
                     r = math.sqrt(r2)
-                    rinv = 1.0 / r
                     # grad_i W(H) = dx * g with g = w'(q) / (q H^(D+2))
                     g_i = kernel_dw_over_q(kid, dim, r * hi_inv) * hi_d2
                     g_j = kernel_dw_over_q(kid, dim, r * hinv_buf[k]) * hpow_buf[k]
                     m_j = mass[j]
-                    coef_a, coef_b = schemes.force_pair(
-                        sid, s0_i, s1_i, force_state[j, 0], force_state[j, 1], mass[i], m_j, u[i], u[j], gamma
-                    )
+                    coef_a, coef_b = schemes.force_pair(scheme_key, state_i, to_fixed_tuple(state[j], n_state),
+                                                        mass[i], m_j, u[i], u[j], gamma, params)
                     vx = v[i, 0] - v[j, 0]
                     vy = v[i, 1] - v[j, 1]
                     vz = v[i, 2] - v[j, 2]
-                    vdotr = vx * dx[0] + vy * dx[1] + vz * dx[2]
+                    vdotr = vx * dx0 + vy * dx1 + vz * dx2
                     g_bar = 0.5 * (g_i + g_j)
-                    w_ij = vdotr * rinv
+                    w_ij = vdotr * (1.0 / r)
                     c_j = soundspeed[j]
                     visc = viscosity_pair(w_ij, c_i, c_j, rho[i], rho[j], alpha_visc[i], alpha_visc[j],
                                           balsara[i], balsara[j], beta)
                     scalar = m_j * (coef_a * g_i + coef_b * g_j + visc * g_bar)
-                    ax -= scalar * dx[0]
-                    ay -= scalar * dx[1]
-                    az -= scalar * dx[2]
+                    ax -= scalar * dx0
+                    ay -= scalar * dx1
+                    az -= scalar * dx2
                     dudt += m_j * (coef_a * g_i + 0.5 * visc * g_bar) * vdotr
                     if use_conductivity:
                         # theory.md §5: r_hat . grad_bar W = g_bar r
@@ -281,12 +379,14 @@ def _make_force_loop(sid, kid, dim, periodic, use_conductivity):
     return force_loop
 
 
-def _loops(sid, kid, dim, periodic, use_balsara, use_conductivity):
-    key = (sid, kid, dim, periodic, use_balsara, use_conductivity)
+def _loops(scheme_key, n_state, kid, dim, periodic, use_balsara, use_conductivity):
+    """(density loop, force loop, predictor) for one configuration, compiled once per process."""
+    key = (scheme_key, n_state, kid, dim, periodic, use_balsara, use_conductivity)
     if key not in _LOOP_CACHE:
         _LOOP_CACHE[key] = (
-            _make_density_loop(sid, kid, dim, periodic, use_balsara),
-            _make_force_loop(sid, kid, dim, periodic, use_conductivity),
+            _make_density_loop(scheme_key, n_state, kid, dim, periodic, use_balsara),
+            _make_force_loop(scheme_key, n_state, kid, dim, periodic, use_conductivity),
+            _make_predict_loop(scheme_key, n_state),
         )
     return _LOOP_CACHE[key]
 
@@ -295,7 +395,8 @@ def _loops(sid, kid, dim, periodic, use_balsara, use_conductivity):
 class HydroConfig:
     """Everything that defines the hydrodynamics of a run.
 
-    ``scheme``: ``"ssph"`` or ``"disph"``; ``kernel``: ``"wendland_c4"`` or
+    ``scheme``: a registered scheme name (:func:`disph.hydro.schemes.names`: ``"ssph"``,
+    ``"disph"``, ...); ``scheme_parameters``: overrides of that scheme's ``Params``; ``kernel``: ``"wendland_c4"`` or
     ``"cubic_spline"``; ``dim``: 1, 2 or 3; ``gamma``: adiabatic index;
     ``periodic``/``box_size``: periodic box lengths (per dimension) or an open box.
     ``leaf_size``: most particles per tree leaf, the unit of the neighbour loops
@@ -305,6 +406,7 @@ class HydroConfig:
     """
 
     scheme: str = "disph"
+    scheme_parameters: tuple = ()
     kernel: str = "wendland_c4"
     dim: int = 3
     gamma: float = 5.0 / 3.0
@@ -316,7 +418,10 @@ class HydroConfig:
     leaf_size: int | None = None
 
     def __post_init__(self):
-        schemes.scheme_id(self.scheme)
+        scheme = schemes.get(self.scheme)
+        given = dict(self.scheme_parameters)
+        schemes.parameters(scheme, given)
+        object.__setattr__(self, "scheme_parameters", tuple(sorted(given.items())))
         kernel_id(self.kernel)
         if self.dim not in (1, 2, 3):
             raise ValueError(f"dim must be 1, 2 or 3, got {self.dim}")
@@ -354,13 +459,31 @@ class HydroSolver:
 
     def __init__(self, config: HydroConfig):
         self.config = config
-        self._sid = schemes.scheme_id(config.scheme)
+        self.scheme = schemes.get(config.scheme)
         self._kid = kernel_id(config.kernel)
         self._box = np.asarray(config.box_size, dtype=np.float64)
-        self._density_loop, self._force_loop = _loops(
-            self._sid, self._kid, config.dim, config.periodic, config.viscosity.balsara and config.dim > 1,
-            config.conductivity.enabled,
+        self._n_state = len(self.scheme.STATE)
+        self._constants = HydroConstants(self._box, float(config.gamma), float(config.conductivity.alpha_max),
+                                         float(config.conductivity.prefactor), float(config.viscosity.beta),
+                                         schemes.parameters(self.scheme, dict(config.scheme_parameters)))
+        self._density_loop, self._force_loop, self._predict_loop = _loops(
+            schemes.key(self.scheme), self._n_state, self._kid, config.dim, config.periodic,
+            config.viscosity.balsara and config.dim > 1, config.conductivity.enabled,
         )
+        self._scratch = (np.empty(0), np.empty(0))
+
+    def declare_fields(self, gas: ParticleSet) -> None:
+        """Give ``gas`` the scheme's force state: ``force_state`` and ``force_state_reference``
+        with one column per ``STATE`` slot (zeros where the width changes)."""
+        for name in ("force_state", "force_state_reference"):
+            gas.declare(name, (self._n_state,), np.float64)
+
+    def _arrays(self, gas: ParticleSet) -> HydroArrays:
+        n = len(gas)
+        if self._scratch[0].size != n:
+            self._scratch = (np.empty(n), np.empty(n))
+        self._number_density = self._scratch[0]
+        return hydro_arrays(gas, *self._scratch)
 
     def validate(self, gas: ParticleSet) -> None:
         """Raise ValueError naming the field and particle of any unusable input."""
@@ -389,17 +512,7 @@ class HydroSolver:
         return interaction_lists(tree, search, symmetric=True, leaf_mask=mask)
 
     def _run_density(self, tree, offsets, nodes, gas, active):
-        cfg = self.config
-        self._number_density = getattr(self, "_number_density", None)
-        if self._number_density is None or self._number_density.size != len(gas):
-            self._number_density = np.empty(len(gas))
-        self._density_loop(
-            active, tree.leaves, offsets, nodes, tree.node_start, tree.node_count, tree.node_bbox_min,
-            tree.node_bbox_max, gas.positions, gas.velocities,
-            gas.masses, gas.internal_energy, gas.smoothing_length, self._box, cfg.gamma, cfg.conductivity.alpha_max,
-            gas.density, self._number_density, gas.div_v, gas.curl_v, np.empty(len(gas)), gas.pressure,
-            gas.density_scheme, gas.force_state, gas.soundspeed, gas.balsara, gas.alpha_cond, gas.neighbour_count,
-        )
+        self._density_loop(neighbour_lists(tree, offsets, nodes, active), self._arrays(gas), self._constants)
 
     def _converged(self, gas) -> np.ndarray:
         settings = self.config.neighbours
@@ -451,6 +564,7 @@ class HydroSolver:
         cfg = self.config
         if validate:
             self.validate(gas)
+        self.declare_fields(gas)
         tree = build_octree(gas.positions, cfg.dim, cfg.periodic, self._box[: cfg.dim], cfg.leaf_size)
         gas.reorder(tree.order)
         if active is not None:
@@ -460,10 +574,10 @@ class HydroSolver:
             active = np.ones(len(gas), dtype=np.bool_)
         h = gas.smoothing_length
         if time is not None:
-            _predict_inactive(self._sid, cfg.dim, cfg.gamma, active, float(time), gas.div_v, gas.density_time,
-                              gas.density_reference, gas.smoothing_length_reference, gas.force_state_reference,
-                              gas.internal_energy_reference, gas.internal_energy, gas.density, h, gas.force_state,
-                              gas.pressure, gas.density_scheme, gas.soundspeed)
+            self._predict_loop(cfg.dim, cfg.gamma, self._constants.scheme, active, float(time), gas.div_v,
+                               gas.density_time, gas.density_reference, gas.smoothing_length_reference,
+                               gas.force_state_reference, gas.internal_energy_reference, gas.internal_energy,
+                               gas.density, h, gas.force_state, gas.pressure, gas.density_scheme, gas.soundspeed)
         unset = active & ~(h > 0)
         if unset.any():
             # No previous support: start from the number density of each particle's leaf;
@@ -482,13 +596,7 @@ class HydroSolver:
             if grown.any():  # lists built for smaller supports miss pairs: rebuild
                 offsets, nodes = self._lists(tree, h, active)
             self._run_density(tree, offsets, nodes, gas, unconverged)
-        self._force_loop(
-            active, tree.leaves, offsets, nodes, tree.node_start, tree.node_count, tree.node_bbox_min,
-            tree.node_bbox_max, gas.positions, gas.velocities,
-            gas.masses, gas.internal_energy, h, self._box, cfg.gamma, cfg.viscosity.beta,
-            cfg.conductivity.prefactor, gas.density, gas.pressure, gas.force_state, gas.soundspeed, gas.balsara,
-            gas.alpha_visc, gas.alpha_cond, gas.acceleration_hydro, gas.du_dt, gas.signal_velocity,
-        )
+        self._force_loop(neighbour_lists(tree, offsets, nodes, active), self._arrays(gas), self._constants)
         self._last_lists = (tree, offsets, nodes, active)
         if time is not None:
             gas.density_time[active] = time
