@@ -237,7 +237,7 @@ def _make_density_loop(scheme_key, n_state, kid, dim, periodic, use_balsara):
                     n_i += w
                     drho += m_j * dwh
                     dn += dwh
-                    acc = schemes.density_pair(scheme_key, acc, m_j, u[j], w, dwh)
+                    acc = schemes.density_pair(scheme_key, acc, m_j, u[j], w, dwh, params)
                     # grad W = dx w'(q)/(q H^(D+2)); the self pair has dx = 0 and adds nothing
                     f = m_j * w_over_q
                     vx = v[i, 0] - v[j, 0]

@@ -15,7 +15,7 @@ Declarations
 
 Inlined numba functions (``@nb.njit(inline="always", cache=True)``), fixed signatures
     ``density_init() -> acc``: the zero sums, a tuple of ``len(ACCUMULATORS)`` floats;
-    ``density_pair(acc, mass_j, u_j, w, dwh) -> acc``: add one neighbour, with
+    ``density_pair(acc, mass_j, u_j, w, dwh, params) -> acc``: add one neighbour, with
     ``w`` = C_D w(q) and ``dwh`` = C_D [D w(q) + q w'(q)], both without H powers
     (multiply by H^-D, resp. -H^-(D+1), for the sum and its H derivative);
     ``density_finish(acc, local, gamma, params) -> (pressure, density_scheme, state)``:
@@ -201,7 +201,7 @@ def density_init(scheme_key):
     """Dispatcher: the scheme's ``density_init``."""
 
 
-def density_pair(scheme_key, acc, mass_j, u_j, w, dwh):
+def density_pair(scheme_key, acc, mass_j, u_j, w, dwh, params):
     """Dispatcher: the scheme's ``density_pair``."""
 
 
@@ -234,14 +234,14 @@ def _density_init(scheme_key):
 
 
 @overload(density_pair, prefer_literal=True)
-def _density_pair(scheme_key, acc, mass_j, u_j, w, dwh):
+def _density_pair(scheme_key, acc, mass_j, u_j, w, dwh, params):
     scheme = _scheme_of(scheme_key)
     if scheme is None:
         return None
     fn = scheme.density_pair
 
-    def impl(scheme_key, acc, mass_j, u_j, w, dwh):
-        return fn(acc, mass_j, u_j, w, dwh)
+    def impl(scheme_key, acc, mass_j, u_j, w, dwh, params):
+        return fn(acc, mass_j, u_j, w, dwh, params)
     return impl
 
 

@@ -35,7 +35,7 @@ def density_init():
 
 
 @nb.njit(inline="always", cache=True)
-def density_pair(acc, mass_j, u_j, w, dwh):
+def density_pair(acc, mass_j, u_j, w, dwh, params):
     """sum m_j u_j w (-> q H^D) and sum m_j u_j [D w + q w'] (-> -dq/dH H^(D+1))."""
     energy_j = mass_j * u_j
     return acc[0] + energy_j * w, acc[1] + energy_j * dwh

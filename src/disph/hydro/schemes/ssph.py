@@ -33,7 +33,7 @@ def density_init():
 
 
 @nb.njit(inline="always", cache=True)
-def density_pair(acc, mass_j, u_j, w, dwh):
+def density_pair(acc, mass_j, u_j, w, dwh, params):
     return acc
 
 
