@@ -10,8 +10,11 @@ Two loops, both gathers over the leaf interaction lists of :mod:`disph.tree`,
    the generic equations documented in :mod:`disph.hydro.schemes`, plus the
    artificial viscosity and (optionally) conductivity hooks.
 
-Loops are specialised by closure integers (scheme, kernel, dimension,
-periodicity, switches) so unused branches vanish and compiled code is cached.
+Loops are specialised by closure constants (the scheme's key, its state width,
+kernel, dimension, periodicity, switches) so unused branches vanish and compiled
+code is cached; they take three structures of arrays (:class:`NeighbourLists`,
+:class:`HydroArrays`, :class:`HydroConstants`) built by one function each
+(docs/schemes.md).
 The loops expect particle arrays in the tree's order (``tree.order`` = identity);
 :class:`HydroSolver` takes care of that by reordering the particle set.
 """
@@ -396,8 +399,9 @@ class HydroConfig:
     """Everything that defines the hydrodynamics of a run.
 
     ``scheme``: a registered scheme name (:func:`disph.hydro.schemes.names`: ``"ssph"``,
-    ``"disph"``, ...); ``scheme_parameters``: overrides of that scheme's ``Params``; ``kernel``: ``"wendland_c4"`` or
-    ``"cubic_spline"``; ``dim``: 1, 2 or 3; ``gamma``: adiabatic index;
+    ``"disph"``, ...); ``scheme_parameters``: a mapping (stored as sorted pairs) overriding
+    that scheme's ``Params``; ``kernel``: ``"wendland_c4"`` or ``"cubic_spline"``;
+    ``dim``: 1, 2 or 3; ``gamma``: adiabatic index;
     ``periodic``/``box_size``: periodic box lengths (per dimension) or an open box.
     ``leaf_size``: most particles per tree leaf, the unit of the neighbour loops
     (default 16/32/64 in 1/2/3D: larger leaves share one candidate list among more
