@@ -1,10 +1,13 @@
 """Runs across processes with MPI (mpi4py, the ``[mpi]`` extra): domain decomposition along
-the Morton curve, ghost particles for SPH.
+the Morton curve, ghost particles for SPH, one timeline for all ranks.
 
 Without mpi4py everything here still works on one rank (:class:`SerialCommunicator`).
 """
 
 from .comm import Communicator, SerialCommunicator, mpi_available, world
 from .domain import Decomposition
+from .hydro import DistributedHydroSolver
+from .run import DistributedSimulation
 
-__all__ = ["Communicator", "Decomposition", "SerialCommunicator", "mpi_available", "world"]
+__all__ = ["Communicator", "Decomposition", "DistributedHydroSolver", "DistributedSimulation",
+           "SerialCommunicator", "mpi_available", "world"]

@@ -1,0 +1,119 @@
+"""Hydro runs over MPI ranks reproduce the one-process runs (SPH across domains).
+
+The two-rank tests launch ``mpirun -n 2 python -m disph.parallel.selftest`` and compare the
+gathered particles with :class:`~disph.simulation.Simulation` run here:
+
+* the 3D Sod tube (16 left cells per unit length, 8 right cells across: 4608 particles, H
+  of 128 neighbours given) to t = 0.05, 7 block steps with shock and rarefaction formed;
+* the Sedov blast (12^3, no H given) for 30 steps: its centre lies on the domain boundary,
+  so the limiter wakes particles of one rank for active particles of the other.
+"""
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import disph
+from disph.parallel.comm import SerialCommunicator, mpi_available
+from disph.parallel.run import DistributedSimulation
+from disph.parallel.selftest import PROBLEMS, RESULT_FIELDS
+from disph.simulation import Simulation
+
+CASES = {  # problem: (resolution, cross-section cells, t_end, max_steps)
+    "sod": (16, 8, 0.05, None),
+    "sedov": (12, 0, 1.0, 30),
+}
+
+
+def _sorted(gas):
+    order = np.argsort(gas.ids)
+    return {k: gas.arrays[k][order] for k in RESULT_FIELDS}
+
+
+def _energy_drift(history):
+    return (history[-1].total_energy - history[0].total_energy) / history[0].total_energy
+
+
+def _one_process(name):
+    resolution, cross, t_end, max_steps = CASES[name]
+    problem, config, settings = PROBLEMS[name](resolution, cross)
+    sim = Simulation(problem.gas, config, timestep=settings)
+    sim.run(t_end, max_steps=max_steps)
+    return _sorted(sim.gas), sim
+
+
+@pytest.fixture(scope="module")
+def one_process():
+    return {name: _one_process(name) for name in CASES}
+
+
+def test_one_rank_of_the_distributed_run_is_the_one_process_run_bitwise(one_process):
+    reference, sim = one_process["sod"]
+    resolution, cross, t_end, _ = CASES["sod"]
+    problem, config, settings = PROBLEMS["sod"](resolution, cross)
+    distributed = DistributedSimulation(problem.gas, config, timestep=settings, comm=SerialCommunicator())
+    distributed.run(t_end)
+    assert distributed.step_count == sim.step_count > 3
+    result = _sorted(distributed.gas)
+    for name in RESULT_FIELDS:
+        assert np.array_equal(result[name], reference[name]), name
+    assert _energy_drift(distributed.history) == _energy_drift(sim.history)
+
+
+def _mpirun():
+    if not mpi_available():
+        pytest.skip("mpi4py is not installed (pip install -e '.[mpi]')")
+    launcher = shutil.which("mpirun") or shutil.which("mpiexec")
+    if launcher is None:
+        pytest.skip("no mpirun/mpiexec on PATH (the [mpi] extra's mpich provides one)")
+    return launcher
+
+
+def _run_two_ranks(name, out):
+    resolution, cross, t_end, max_steps = CASES[name]
+    env = dict(os.environ, NUMBA_NUM_THREADS="1",
+               PYTHONPATH=os.pathsep.join([str(Path(disph.__file__).parents[1]), os.environ.get("PYTHONPATH", "")]))
+    command = [_mpirun(), "-n", "2", sys.executable, "-m", "disph.parallel.selftest", "--problem", name,
+               "--resolution", str(resolution), "--cross-section", str(cross), "--t-end", str(t_end),
+               "--check-ids", "--out", str(out)]
+    if max_steps is not None:
+        command += ["--max-steps", str(max_steps)]
+    done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stdout + done.stderr
+    return np.load(out)
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_two_ranks_reproduce_one_process(one_process, tmp_path, name):
+    reference, sim = one_process[name]
+    result = _run_two_ranks(name, tmp_path / f"{name}_r2.npz")
+    # both ranks worked, exchanged ghosts and balanced their cost
+    assert int(result["ranks"]) == 2 and np.all(result["local_counts"] > 0) and np.all(result["bytes_sent"] > 0)
+    assert int(result["rebalances"]) >= 1
+    # never lost, never duplicated: the IDs were checked across ranks after every step, and
+    # the gathered set is exactly the one-process set
+    assert np.array_equal(result["ids"], reference["ids"])
+    # one timeline: the same steps, bins and limiter wake-ups as one process
+    assert int(result["steps"]) == sim.step_count
+    assert np.array_equal(result["time_bin"], reference["time_bin"])
+    assert int(result["wakeups"]) == sim.wakeups
+    if name == "sedov":
+        assert sim.wakeups > 0
+    # Each rank sums the same pairs as one process, in an order that differs only where its
+    # ghosts' leaves differ from the one-process tree: measured bitwise equal here, and at most
+    # 1 ulp (velocities) for the Sod tube to t = 0.1.  1e-12 of each field's scale lets that
+    # roundoff grow 10^4-fold; a missing or stale neighbour changes sums by ~1e-3 and fails.
+    for field in ("positions", "velocities", "internal_energy", "density", "pressure", "smoothing_length"):
+        scale = np.abs(reference[field]).max()
+        assert np.abs(result[field] - reference[field]).max() <= 1e-12 * scale, field
+    # conservation as in one process: total energy (summed over ranks each step) and momentum
+    energy = result["energy"]
+    assert abs((energy[-1] - energy[0]) / energy[0] - _energy_drift(sim.history)) <= 1e-12
+    momentum = (result["masses"][:, None] * result["velocities"]).sum(axis=0)
+    reference_momentum = (reference["masses"][:, None] * reference["velocities"]).sum(axis=0)
+    assert np.abs(momentum - reference_momentum).max() <= 1e-14
