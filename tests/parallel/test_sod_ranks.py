@@ -5,8 +5,9 @@ gathered particles with :class:`~disph.simulation.Simulation` run here:
 
 * the 3D Sod tube (16 left cells per unit length, 8 right cells across: 4608 particles, H
   of 128 neighbours given) to t = 0.05, 7 block steps with shock and rarefaction formed;
-* the Sedov blast (12^3, no H given) for 30 steps: its centre lies on the domain boundary,
-  so the limiter wakes particles of one rank for active particles of the other.
+* the Sedov blast (12^3, H from the mean density) for 30 steps: its centre lies on the
+  domain boundary, so the limiter wakes particles of one rank for active particles of the
+  other.
 """
 
 import os
@@ -104,16 +105,14 @@ def test_two_ranks_reproduce_one_process(one_process, tmp_path, name):
     assert int(result["wakeups"]) == sim.wakeups
     if name == "sedov":
         assert sim.wakeups > 0
-    # Each rank sums the same pairs as one process, in an order that differs only where its
-    # ghosts' leaves differ from the one-process tree: measured bitwise equal here, and at most
-    # 1 ulp (velocities) for the Sod tube to t = 0.1.  1e-12 of each field's scale lets that
-    # roundoff grow 10^4-fold; a missing or stale neighbour changes sums by ~1e-3 and fails.
-    for field in ("positions", "velocities", "internal_energy", "density", "pressure", "smoothing_length"):
-        scale = np.abs(reference[field]).max()
-        assert np.abs(result[field] - reference[field]).max() <= 1e-12 * scale, field
+    # Bitwise: in a periodic box every rank's tree sorts local particles and ghosts by the
+    # Morton keys of the same global frame as the one-process tree, so each particle's
+    # neighbours are gathered, and summed, in the same order; the active ghosts' density and
+    # H come from the same neighbours and the same state as on their own rank.
+    for field in RESULT_FIELDS:
+        assert np.array_equal(result[field], reference[field]), field
     # conservation as in one process: total energy (summed over ranks each step) and momentum
-    energy = result["energy"]
-    assert abs((energy[-1] - energy[0]) / energy[0] - _energy_drift(sim.history)) <= 1e-12
+    assert np.array_equal(result["energy"], [r.total_energy for r in sim.history])
     momentum = (result["masses"][:, None] * result["velocities"]).sum(axis=0)
     reference_momentum = (reference["masses"][:, None] * reference["velocities"]).sum(axis=0)
-    assert np.abs(momentum - reference_momentum).max() <= 1e-14
+    assert np.array_equal(momentum, reference_momentum)

@@ -80,7 +80,7 @@ class GhostExchange:
         self.received_ids = np.zeros(0, dtype=np.int64)  # grouped by source rank
         self.receive_counts = np.zeros(comm.size, dtype=np.int64)
 
-    def _request_boxes(self, tree, positions_n, flag, reach):
+    def _request_boxes(self, tree, flag, reach):
         """(n_boxes, 7): bbox min (3), bbox max (3), reach of the leaves holding flagged particles."""
         if tree is None:
             return np.zeros((0, 7))
@@ -91,16 +91,24 @@ class GhostExchange:
         return np.hstack([tree.node_bbox_min[leaves], tree.node_bbox_max[leaves], reach_of_leaf[:, None]])
 
     def gather(self, local: ParticleSet, flag: np.ndarray, reach: np.ndarray, reach_own: np.ndarray | None,
-               fields=None) -> dict[str, np.ndarray]:
-        """Exchange ghosts (collective).  ``flag``/``reach``: this rank's particles to serve and the
-        distance to cover around each; ``reach_own``: per particle of this rank, how far it reaches
-        on its own (None: 0, gather only).  Returns the received ghosts' fields (``fields``,
-        default all; others zero), grouped by source rank."""
+               fields=None, around: np.ndarray | None = None, exclude: GhostExchange | None = None
+               ) -> dict[str, np.ndarray]:
+        """Exchange ghosts (collective).  ``flag``/``reach``: the points to serve and the distance
+        to cover around each: this rank's particles, or the positions ``around`` (e.g. ghosts of
+        an earlier exchange); ``reach_own``: per particle of this rank, how far it reaches on its
+        own (None: 0, gather only); ``exclude``: an earlier exchange whose ghosts are not sent
+        again.  Returns the received ghosts' fields (``fields``, default all; others zero),
+        grouped by source rank."""
         comm = self.comm
         n = len(local)
         x = np.ascontiguousarray(local.positions)
         tree = build_octree(x, self.dim, self.periodic, self.box[: self.dim], self.leaf_size) if n else None
-        boxes = self._request_boxes(tree, n, np.ascontiguousarray(flag, dtype=np.bool_),
+        request_tree = tree
+        if around is not None:
+            around = np.ascontiguousarray(around, dtype=np.float64)
+            request_tree = build_octree(around, self.dim, self.periodic, self.box[: self.dim], self.leaf_size) \
+                if len(around) else None
+        boxes = self._request_boxes(request_tree, np.ascontiguousarray(flag, dtype=np.bool_),
                                     np.ascontiguousarray(reach, dtype=np.float64))
         all_boxes, box_counts = comm.allgatherv(boxes)
         box_offsets = np.concatenate([[0], np.cumsum(box_counts)])
@@ -116,6 +124,9 @@ class GhostExchange:
                             tree.node_first_child, tree.node_num_children, tree.node_bbox_min, tree.node_bbox_max,
                             tree.node_hmax, np.ascontiguousarray(rank_boxes[:, 0:3]),
                             np.ascontiguousarray(rank_boxes[:, 3:6]), np.ascontiguousarray(rank_boxes[:, 6]), chosen)
+            if exclude is not None and chosen.any():
+                sent_before = exclude.sent_ids[exclude.offsets()[r]: exclude.offsets()[r + 1]]
+                chosen &= ~np.isin(local.ids, sent_before)
             send.append(np.flatnonzero(chosen))
         index = np.concatenate(send).astype(np.int64)
         self.send_counts = np.array([len(s) for s in send], dtype=np.int64)
@@ -128,6 +139,10 @@ class GhostExchange:
                 arrays[name] = np.zeros((len(rows), *shape), dtype=dtype)
         self.received_ids = arrays["ids"].copy()
         return arrays
+
+    def offsets(self) -> np.ndarray:
+        """Where each destination's IDs start in ``sent_ids``."""
+        return np.concatenate([[0], np.cumsum(self.send_counts)])
 
     def refresh(self, local_ids: np.ndarray, values: np.ndarray) -> np.ndarray:
         """The current ``values`` (one row per particle of this rank, ordered like ``local_ids``)

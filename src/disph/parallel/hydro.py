@@ -1,28 +1,30 @@
 """SPH across domains: :class:`~disph.hydro.engine.HydroSolver` run on a rank's particles
-plus ghosts, with ``active`` = the rank's own active particles.
+plus ghosts.
 
 One :meth:`DistributedHydroSolver.compute` (all ranks together):
 
-1. **density ghosts**: every particle of another rank within ``margin`` x H of a local
-   active particle (H the larger of its current and reference supports, the drift's
-   starting point), periodic images included;
-2. the engine on local + ghosts: smoothing lengths, density pass (a force pass too, whose
-   result is discarded);  if any local active particle's solved H outgrew the reach its
-   ghosts were chosen for, every rank restores its particles and repeats with a margin
-   1.5 x larger, until settled (all ranks agree by a reduction);
-3. **force ghosts**: the particles j of other ranks with r < max(H_i, H_j) of a local
-   active i, with their density-pass results just computed on their own rank (density,
-   pressure, force state, sound speed, Balsara factor, alpha, supports ...);
-4. the engine again on local + force ghosts (the density pass gives the same sums again;
-   the force pass now sees every neighbour's current state).
+1. **neighbour ghosts**: the particles j of other ranks within margin x max(H_i, H_j) of a
+   local active particle i (the pairs of the force pass, r < max(H_i, H_j)), periodic
+   images included; H is the larger of a particle's current and reference supports (the
+   engine drifts H from the reference) and the margin covers the smoothing-length solve;
+2. **their neighbours**: for the ghosts that are active on their own rank, every particle
+   of other ranks within margin x H_j of them (their density pass), not sent already;
+3. the engine on local + both layers, with the local active particles **and the active
+   ghosts** active: the ghosts' density-pass results (density, pressure, force state,
+   Balsara factor, alpha, H) are computed here from the same neighbours, with the same
+   state, as on their own rank, so they are current when the force pass reads them;
+4. if a local active particle or an active ghost solved an H beyond the reach its ghosts
+   were chosen for, every rank restores its particles and repeats with a margin 1.5 x
+   larger, until settled (all ranks agree by a reduction).
 
-The second engine call stands in for a hook between the engine's two passes, where the
-ghosts' density results could be refreshed in place and step 4's density pass saved.
+The active ghosts' density is thus computed twice (here and at home) and their forces
+here are discarded: a hook between the engine's two passes, where the ghosts' density
+results could be received from their owners instead, would save layer 2 and that work.
 
-Time-step limiter: :meth:`limited_bins` reads the ghosts' current bins; inactive
-particles of other ranks that a local active particle may have to wake are flagged here
-and sent back to their owner (:meth:`wake_candidates`), which limits them against all
-their neighbours, imported for that purpose.
+Time-step limiter: :meth:`limited_bins` reads the ghosts' current bins; inactive particles
+of other ranks that a local active particle may have to wake are flagged here and sent
+back to their owner (:meth:`wake_candidates`), which limits them against all their
+neighbours, imported for that purpose.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from .ghosts import GhostExchange, positions_of
 from .rows import concatenate, subset
 
 GHOST_MARGIN = 1.5
-"""First reach of the density ghosts in units of a particle's support: the drift between
+"""First reach of the ghosts in units of a particle's support: the drift between
 evaluations changes H by at most e^(0.7/3) = 1.26 in 3D (the clamp of the engine's
 prediction) and a solve moves it little more; a larger change costs one repeat."""
 
@@ -57,26 +59,33 @@ def agree_on_failure(comm: SerialCommunicator, error: Exception | None) -> None:
         raise RuntimeError(f"rank(s) {ranks} failed (their message is in their output); stopping this rank too")
 
 
+def _concatenate_arrays(first: dict, second: dict) -> dict:
+    return {k: np.concatenate([v, second[k]]) for k, v in first.items()}
+
+
+def _start_support(h: np.ndarray, h_reference: np.ndarray) -> np.ndarray:
+    return np.maximum(h, h_reference)
+
+
 class DistributedHydroSolver:
     """The interface of :class:`~disph.hydro.engine.HydroSolver` for one rank's share of the gas.
 
-    ``bytes_sent`` / ``ghost_counts`` / ``attempts``: what the last steps exchanged."""
+    ``attempts`` / ``ghost_counts``: exchanges per compute and ghosts of the two layers."""
 
     def __init__(self, config: HydroConfig, comm: SerialCommunicator):
         self.config = config
         self.comm = comm
         self.engine = HydroSolver(config)
         self._limiter_engine = HydroSolver(config)
-        box = config.box_size
-        self._density_ghosts = GhostExchange(comm, config.dim, config.periodic, box, config.leaf_size)
-        self._force_ghosts = GhostExchange(comm, config.dim, config.periodic, box, config.leaf_size)
-        self._limiter_ghosts = GhostExchange(comm, config.dim, config.periodic, box, config.leaf_size)
+        args = (comm, config.dim, config.periodic, config.box_size, config.leaf_size)
+        self._near = GhostExchange(*args)
+        self._outer = GhostExchange(*args)
+        self._limiter_ghosts = GhostExchange(*args)
         self.attempts: list[int] = []
         self.ghost_counts: list[tuple[int, int]] = []
         self._combined = None
         self._wake = None
 
-    # -- helpers --------------------------------------------------------------
     def validate(self, gas: ParticleSet) -> None:
         """The engine's input checks on this rank's particles; raises on every rank if any fails."""
         error = None
@@ -87,75 +96,66 @@ class DistributedHydroSolver:
             error = exc
         agree_on_failure(self.comm, error)
 
-    def _run_engine(self, gas: ParticleSet, ghosts: dict, active: np.ndarray, time,
-                    forces_wanted: bool = True) -> ParticleSet:
-        """The engine on gas + ghosts with only ``active`` (of gas) active; returns the combined
-        set (in the engine's order) and stores where gas's particles went.  ``forces_wanted``
-        False: the force pass is discarded, so a non-finite force there (ghosts whose state is
-        not refreshed yet, e.g. never evaluated at the first step) is no error."""
-        combined = concatenate(gas, ghosts)
-        flags = np.concatenate([active, np.zeros(len(combined) - len(gas), dtype=np.bool_)])
-        error = None
-        try:
-            if len(combined):
-                self.engine.compute(combined, flags, validate=False, time=time)
-        except FloatingPointError as exc:
-            if forces_wanted:
-                error = exc
-        except ValueError as exc:
-            error = exc
-        agree_on_failure(self.comm, error)
-        local_ids = np.sort(gas.ids)
-        position = np.searchsorted(local_ids, combined.ids)
-        position = np.minimum(position, max(len(local_ids) - 1, 0))
-        is_local = (local_ids[position] == combined.ids) if len(local_ids) else np.zeros(len(combined), bool)
-        self._local_index = np.flatnonzero(is_local)
-        return combined
-
-    def _density_pass(self, gas: ParticleSet, active: np.ndarray, time) -> None:
-        """Steps 1-2 of the module docstring: gas ends with its density-pass results."""
-        saved = gas.copy()
-        start_h = np.maximum(gas.smoothing_length, gas.smoothing_length_reference)
-        if (active & ~(start_h > 0)).any():
-            start_h = self._first_guess(gas, active, start_h)
-        margin = GHOST_MARGIN
-        for attempt in range(1, _MAX_ATTEMPTS + 1):
-            reach = margin * start_h
-            ghosts = self._density_ghosts.gather(gas, active, reach, None)
-            # ghosts never evaluated yet (first step) get a placeholder support: the engine's
-            # solver wants every H positive, and a ghost's H does not enter the density sums
-            unset = ~(ghosts["smoothing_length"] > 0)
-            ghosts["smoothing_length"][unset] = float(reach.max()) if reach.size else 1.0
-            combined = self._run_engine(gas, ghosts, active, time, forces_wanted=False)
-            index = self._local_index
-            before = positions_of(saved.ids, combined.ids[index])
-            covered = np.all((combined.smoothing_length[index] <= reach[before]) | ~active[before])
-            settled = bool(self.comm.allreduce(np.array([covered], dtype=np.int64), "min")[0])
-            if settled:
-                gas.arrays = subset(combined, index).arrays
-                self.attempts.append(attempt)
-                return
-            gas.arrays = saved.copy().arrays
-            margin *= 1.5
-        raise RuntimeError(f"the smoothing lengths did not settle within {_MAX_ATTEMPTS} ghost exchanges "
-                           f"(reach {margin:g} x H); check the initial conditions")
-
     def _first_guess(self, gas: ParticleSet, active: np.ndarray, start_h: np.ndarray) -> np.ndarray:
         """Supports solved on this rank's particles alone, for particles that have none yet: an
-        overestimate near domain edges (missing neighbours), so a safe first reach."""
+        overestimate near domain edges (missing neighbours), so a safe first reach and guess.
+        (One rank thus starts the solve where one process does not: runs from initial
+        conditions without H agree across rank counts to the solver's tolerance only.)"""
         probe = gas.copy()
         if len(probe):
             HydroSolver(self.config).compute(probe, active, validate=False)
         guess = probe.smoothing_length[positions_of(probe.ids, gas.ids)] if len(probe) else start_h
         return np.where(start_h > 0, start_h, guess)
 
-    @staticmethod
-    def _flags_of(gas: ParticleSet, ids: np.ndarray) -> np.ndarray:
-        flags = np.zeros(len(gas), dtype=np.bool_)
-        flags[positions_of(gas.ids, ids)] = True
-        return flags
+    def _exchange(self, gas: ParticleSet, active: np.ndarray, margin: float):
+        """Steps 1-2: both ghost layers (all fields), the active flags of the whole set and the
+        reach each active ghost's neighbours were chosen for."""
+        reach = margin * self._base
+        near = self._near.gather(gas, active, np.where(active, reach, 0.0), reach)
+        near_active = self._near.refresh(gas.ids, active.astype(np.int8)) > 0
+        near_reach = margin * self._near.refresh(gas.ids, self._base)  # their owner's starting support
+        outer = self._outer.gather(gas, near_active, near_reach, None, around=near["positions"], exclude=self._near)
+        ghosts = _concatenate_arrays(near, outer)
+        # ghosts never evaluated yet (first step) get a placeholder support: the engine's solver
+        # wants every H positive, and an inactive ghost's H enters no density sum
+        unset = ~(ghosts["smoothing_length"] > 0)
+        ghosts["smoothing_length"][unset] = float(reach.max()) if reach.size else 1.0
+        flags = np.concatenate([active, near_active, np.zeros(len(outer["ids"]), dtype=np.bool_)])
+        return ghosts, flags, near_reach[near_active], near["ids"][near_active]
 
-    # -- the engine's interface -----------------------------------------------
+    def _run_engine(self, gas: ParticleSet, ghosts: dict, flags: np.ndarray, time) -> ParticleSet:
+        """The engine on gas + ghosts with ``flags`` active; returns the combined set (in the
+        engine's order) and stores where gas's particles went.  The active ghosts' forces are
+        discarded, so only a non-finite force on a local particle is an error."""
+        combined = concatenate(gas, ghosts)
+        error = None
+        try:
+            if len(combined):
+                self.engine.compute(combined, flags, validate=False, time=time)
+        except FloatingPointError as exc:
+            error = exc
+        except ValueError as exc:
+            error = exc
+            combined = None
+        if combined is not None:
+            self._local_index = np.flatnonzero(np.isin(combined.ids, gas.ids))
+            if isinstance(error, FloatingPointError):
+                error = self._local_force_error(combined, gas, flags)
+        agree_on_failure(self.comm, error)
+        return combined
+
+    def _local_force_error(self, combined: ParticleSet, gas: ParticleSet, flags: np.ndarray):
+        local = combined.ids[self._local_index]
+        active_ids = gas.ids[flags[: len(gas)]]
+        index = self._local_index[np.isin(local, active_ids)]
+        bad = ~(np.isfinite(combined.du_dt[index]) & np.isfinite(combined.acceleration_hydro[index]).all(axis=1))
+        if not bad.any():
+            return None
+        i = int(index[np.flatnonzero(bad)[0]])
+        return FloatingPointError(f"non-finite hydro force on gas particle id {combined.ids[i]} (rank "
+                                  f"{self.comm.rank}): h={combined.smoothing_length[i]:g}, "
+                                  f"rho={combined.density[i]:g}, u={combined.internal_energy[i]:g}")
+
     def compute(self, gas: ParticleSet, active: np.ndarray | None = None, validate: bool = True,
                 time: float | None = None) -> None:
         """As :meth:`HydroSolver.compute` for this rank's particles (collective); ``gas`` is
@@ -163,31 +163,44 @@ class DistributedHydroSolver:
         active = np.ones(len(gas), dtype=np.bool_) if active is None else np.asarray(active, dtype=np.bool_)
         if validate:
             self.validate(gas)
-        active_ids = gas.ids[active]
-        self._density_pass(gas, active, time)
-        active = self._flags_of(gas, active_ids)
-        h = gas.smoothing_length
-        ghosts = self._force_ghosts.gather(gas, active, np.where(active, h, 0.0), h)
-        combined = self._run_engine(gas, ghosts, active, None)
-        self.ghost_counts.append((len(self._density_ghosts.received_ids), len(ghosts["ids"])))
+        unset = active & ~(gas.smoothing_length > 0)
+        if unset.any():  # the same first guess for a particle at home and as a ghost elsewhere
+            gas.smoothing_length[unset] = self._first_guess(gas, active, gas.smoothing_length)[unset]
+        saved = gas.copy()
+        self._base = _start_support(gas.smoothing_length, gas.smoothing_length_reference)
+        margin = GHOST_MARGIN
+        for attempt in range(1, _MAX_ATTEMPTS + 1):  # noqa: B007 (recorded after the loop)
+            reach = margin * self._base
+            ghosts, flags, ghost_reach, ghost_ids = self._exchange(gas, active, margin)
+            combined = self._run_engine(gas, ghosts, flags, time)
+            local = self._local_index
+            before = positions_of(saved.ids, combined.ids[local])
+            covered = np.all((combined.smoothing_length[local] <= reach[before]) | ~active[before])
+            at = positions_of(combined.ids, ghost_ids)
+            covered &= bool(np.all(combined.smoothing_length[at] <= ghost_reach))
+            if bool(self.comm.allreduce(np.array([covered], dtype=np.int64), "min")[0]):
+                break
+            gas.arrays = saved.copy().arrays
+            margin *= 1.5
+        else:
+            raise RuntimeError(f"the smoothing lengths did not settle within {_MAX_ATTEMPTS} ghost exchanges "
+                               f"(reach {margin:g} x H); check the initial conditions")
+        self.attempts.append(attempt)
+        self.ghost_counts.append((len(self._near.received_ids), len(self._outer.received_ids)))
         self._combined = combined
-        self._ghost_index = positions_of(combined.ids, self._force_ghosts.received_ids)
-        gas.arrays = subset(combined, self._local_index).arrays
-        active = self._flags_of(gas, active_ids)
-        if time is not None:  # the engine's references of the density evaluation (theory.md §7.1)
-            gas.density_time[active] = time
-            gas.density_reference[active] = gas.density[active]
-            gas.smoothing_length_reference[active] = gas.smoothing_length[active]
-            gas.force_state_reference[active] = gas.force_state[active]
-            gas.internal_energy_reference[active] = gas.internal_energy[active]
-        self._active = active
+        self._near_index = positions_of(combined.ids, self._near.received_ids)
+        self._outer_index = positions_of(combined.ids, self._outer.received_ids)
+        gas.arrays = subset(combined, local).arrays
+        self._active = np.isin(gas.ids, saved.ids[active])
         self._wake = None
 
     def _combined_bins(self, gas: ParticleSet, time_bin: np.ndarray) -> np.ndarray:
-        """Bins of local + force ghosts in the combined order, the ghosts' read from their owners."""
+        """Bins of local + ghosts in the combined order, the ghosts' read from their owners."""
         bins = np.empty(len(self._combined), dtype=np.int64)
+        time_bin = np.asarray(time_bin, dtype=np.int64)
         bins[self._local_index] = time_bin
-        bins[self._ghost_index] = self._force_ghosts.refresh(gas.ids, np.asarray(time_bin, dtype=np.int64))
+        bins[self._near_index] = self._near.refresh(gas.ids, time_bin)
+        bins[self._outer_index] = self._outer.refresh(gas.ids, time_bin)
         return bins
 
     def limited_bins(self, gas: ParticleSet, time_bin: np.ndarray, limit: int,
@@ -201,10 +214,10 @@ class DistributedHydroSolver:
                 raise RuntimeError("limited_bins of inactive particles needs the wake_candidates call just before")
             return self._wake[2]
         bins = self._combined_bins(gas, time_bin)
-        flags = np.zeros(len(self._combined), dtype=np.bool_)
-        flags[self._local_index] = flag
         if not len(self._combined):
             return np.asarray(time_bin, dtype=np.int64).copy()
+        flags = np.zeros(len(self._combined), dtype=np.bool_)
+        flags[self._local_index] = flag
         return self.engine.limited_bins(self._combined, bins, limit, flags)[self._local_index]
 
     def wake_candidates(self, gas: ParticleSet, time_bin: np.ndarray, limit: int) -> np.ndarray:
@@ -213,16 +226,17 @@ class DistributedHydroSolver:
         bins = self._combined_bins(gas, time_bin)
         flag = self.engine.wake_candidates(self._combined, bins, limit) if len(self._combined) \
             else np.zeros(0, dtype=np.bool_)
-        ids, remote = self._force_ghosts.return_to_owners(flag[self._ghost_index].astype(np.int64))
         candidates = flag[self._local_index].copy()
-        candidates[positions_of(gas.ids, ids[remote > 0])] = True
+        for exchange, index in ((self._near, self._near_index), (self._outer, self._outer_index)):
+            ids, remote = exchange.return_to_owners(flag[index].astype(np.int8))
+            candidates[positions_of(gas.ids, ids[remote > 0])] = True
         candidates &= ~self._active
         h = gas.smoothing_length
         ghosts = self._limiter_ghosts.gather(gas, candidates, np.where(candidates, h, 0.0), h, _LIMITER_FIELDS)
-        combined = concatenate(subset(gas, np.arange(len(gas))), ghosts)
-        combined.time_bin[:] = np.concatenate([time_bin, ghosts["time_bin"]])
         limited = np.asarray(time_bin, dtype=np.int64).copy()
         if candidates.any():
+            combined = concatenate(subset(gas, np.arange(len(gas))), ghosts)
+            combined.time_bin[:] = np.concatenate([time_bin, ghosts["time_bin"]])
             self._limiter_engine.restore_lists(combined)
             local = positions_of(combined.ids, gas.ids)
             flags = np.zeros(len(combined), dtype=np.bool_)

@@ -4,8 +4,8 @@
 
 Each rank builds the same initial conditions and keeps every R-th particle; the first step
 re-distributes them along the Morton curve.  Rank 0 writes (atomically) an ``.npz`` with the
-final particles sorted by ID, the energy history, the step count, the wall time and the
-bytes each rank sent.  Any rank failing stops all of them (MPI abort), never a hang.
+final particles sorted by ID, the energy history, the step count, the wall and CPU time
+of the steps and the bytes each rank sent during them.  Any rank failing stops all of them (MPI abort), never a hang.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import numpy as np
 from ..hydro.engine import HydroConfig
 from ..ics.problems import sedov_3d, sod_tube_3d
 from ..kernels import VOLUME_UNIT_SPHERE
+from ..neighbours import initial_smoothing_length
 from ..simulation import TimeSettings
 from .comm import world
 from .rows import pack_rows, send_rows, subset, unpack_rows
@@ -41,15 +42,20 @@ def sod_problem(resolution: int, cross_section_cells: int):
     return problem, config, TimeSettings(courant=0.2, individual=True)
 
 
-def sedov_problem(resolution: int):
-    """The Sedov blast of the limiter tests (no H given: the first solve finds it); its centre
-    lies on the two-rank domain boundary, so the limiter wakes particles across ranks."""
+def sedov_problem(resolution: int, with_h: bool = True):
+    """The Sedov blast of the limiter tests, H set from the mean density (``with_h``) or not;
+    its centre lies on the two-rank domain boundary, so the limiter wakes particles across
+    ranks."""
     problem = sedov_3d(resolution)
     config = HydroConfig(scheme="disph", dim=3, gamma=problem.gamma, periodic=True, box_size=problem.box_size)
+    if with_h:  # H of the neighbour target at the mean density 1
+        problem.gas.smoothing_length[:] = initial_smoothing_length(problem.gas.masses, 1.0,
+                                                                   config.neighbours.target, 3)
     return problem, config, TimeSettings(individual=True)
 
 
-PROBLEMS = {"sod": sod_problem, "sedov": lambda resolution, _cross: sedov_problem(resolution)}
+PROBLEMS = {"sod": sod_problem, "sedov": lambda resolution, _cross: sedov_problem(resolution),
+            "sedov_noh": lambda resolution, _cross: sedov_problem(resolution, with_h=False)}
 
 
 def gather_to_root(comm, gas, fields=RESULT_FIELDS) -> dict[str, np.ndarray]:
@@ -72,13 +78,18 @@ def run(resolution: int, cross_section_cells: int, t_end: float, out: str | None
         if check_unique_ids(s.gas.ids, comm) != total:
             raise RuntimeError(f"step {s.step_count}: {total} particles expected across ranks")
 
-    start = time.perf_counter()
+    sim.initialise()  # distribution and first forces: not part of the step timings below
+    bytes_at_start = comm.bytes_sent
+    start, cpu = time.perf_counter(), time.process_time()
     sim.run(t_end, on_step=check_ids if check_every_step else None, max_steps=max_steps)
     wall = time.perf_counter() - start
+    cpu = comm.allreduce(np.array([time.process_time() - cpu]))[0]  # CPU seconds of all ranks
     result = gather_to_root(comm, sim.gas)
-    sent = comm.allreduce(np.eye(comm.size)[comm.rank] * comm.bytes_sent)
+    sent = comm.allreduce(np.eye(comm.size)[comm.rank] * (comm.bytes_sent - bytes_at_start))
     steps = sim.step_count
-    result.update(energy=np.array([r.total_energy for r in sim.history]), steps=np.array(steps),
+    result.update(cpu_seconds=np.array(cpu), energy=np.array([r.total_energy for r in sim.history]),
+                  steps=np.array(steps),
+                  step_wall=np.array([r.wall_seconds for r in sim.history[1:]]),
                   wall_seconds=np.array(wall), bytes_sent=sent, ranks=np.array(comm.size),
                   rebalances=np.array(sim.decomposition.rebalances), wakeups=comm.allreduce(np.array([sim.wakeups]))[0],
                   imbalance=np.array(sim.decomposition.history), local_counts=comm.allgatherv(
@@ -111,8 +122,9 @@ def main(argv=None) -> int:
         comm.abort(1)
         return 1
     if comm.rank == 0:
-        print(f"ranks {comm.size}: {int(result['steps'])} steps, {result['wall_seconds']:.2f} s, "
-              f"bytes sent per rank {[int(b) for b in result['bytes_sent']]}")
+        print(f"ranks {comm.size}: {int(result['steps'])} steps, {result['wall_seconds']:.2f} s "
+              f"({float(result['cpu_seconds']):.2f} CPU s over all ranks), "
+              f"bytes sent per rank and step {[int(b) // max(int(result['steps']), 1) for b in result['bytes_sent']]}")
     return 0
 
 
