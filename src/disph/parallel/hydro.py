@@ -14,8 +14,8 @@ One :meth:`DistributedHydroSolver.compute` (all ranks together):
    Balsara factor, alpha, H) are computed here from the same neighbours, with the same
    state, as on their own rank, so they are current when the force pass reads them;
 4. if a local active particle or an active ghost solved an H beyond the reach its ghosts
-   were chosen for, every rank restores its particles and repeats with a margin 1.5 x
-   larger, until settled (all ranks agree by a reduction).
+   were chosen for, every rank repeats from its particles as given (the engine ran on a
+   copy) with a margin 1.5 x larger, until settled (all ranks agree by a reduction).
 
 The active ghosts' density is thus computed twice (here and at home) and their forces
 here are discarded: a hook between the engine's two passes, where the ghosts' density
@@ -166,7 +166,6 @@ class DistributedHydroSolver:
         unset = active & ~(gas.smoothing_length > 0)
         if unset.any():  # the same first guess for a particle at home and as a ghost elsewhere
             gas.smoothing_length[unset] = self._first_guess(gas, active, gas.smoothing_length)[unset]
-        saved = gas.copy()
         self._base = _start_support(gas.smoothing_length, gas.smoothing_length_reference)
         margin = GHOST_MARGIN
         for attempt in range(1, _MAX_ATTEMPTS + 1):  # noqa: B007 (recorded after the loop)
@@ -174,13 +173,12 @@ class DistributedHydroSolver:
             ghosts, flags, ghost_reach, ghost_ids = self._exchange(gas, active, margin)
             combined = self._run_engine(gas, ghosts, flags, time)
             local = self._local_index
-            before = positions_of(saved.ids, combined.ids[local])
+            before = positions_of(gas.ids, combined.ids[local])  # the engine works on a copy: gas is as given
             covered = np.all((combined.smoothing_length[local] <= reach[before]) | ~active[before])
             at = positions_of(combined.ids, ghost_ids)
             covered &= bool(np.all(combined.smoothing_length[at] <= ghost_reach))
             if bool(self.comm.allreduce(np.array([covered], dtype=np.int64), "min")[0]):
                 break
-            gas.arrays = saved.copy().arrays
             margin *= 1.5
         else:
             raise RuntimeError(f"the smoothing lengths did not settle within {_MAX_ATTEMPTS} ghost exchanges "
@@ -190,8 +188,9 @@ class DistributedHydroSolver:
         self._combined = combined
         self._near_index = positions_of(combined.ids, self._near.received_ids)
         self._outer_index = positions_of(combined.ids, self._outer.received_ids)
+        active_ids = gas.ids[active]
         gas.arrays = subset(combined, local).arrays
-        self._active = np.isin(gas.ids, saved.ids[active])
+        self._active = np.isin(gas.ids, active_ids)
         self._wake = None
 
     def _combined_bins(self, gas: ParticleSet, time_bin: np.ndarray) -> np.ndarray:

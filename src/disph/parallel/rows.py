@@ -82,5 +82,7 @@ def migrate(particles: ParticleSet, destination: np.ndarray, comm: SerialCommuni
     leaving = np.flatnonzero(destination != comm.rank)
     staying = np.flatnonzero(destination == comm.rank)
     received = send_rows(comm, pack_rows(particles, leaving), destination[leaving])
+    if leaving.size == 0 and len(received) == 0:
+        return  # nothing moved here: no copy
     kept = subset(particles, staying)
     particles.arrays = concatenate(kept, unpack_rows(particles.schema, received)).arrays
