@@ -70,7 +70,8 @@ def _start_support(h: np.ndarray, h_reference: np.ndarray) -> np.ndarray:
 class DistributedHydroSolver:
     """The interface of :class:`~disph.hydro.engine.HydroSolver` for one rank's share of the gas.
 
-    ``attempts`` / ``ghost_counts``: exchanges per compute and ghosts of the two layers."""
+    ``attempts`` / ``ghost_counts``: exchanges per compute; per compute, the ghosts of the two
+    layers and the active ghosts among them."""
 
     def __init__(self, config: HydroConfig, comm: SerialCommunicator):
         self.config = config
@@ -184,7 +185,7 @@ class DistributedHydroSolver:
             raise RuntimeError(f"the smoothing lengths did not settle within {_MAX_ATTEMPTS} ghost exchanges "
                                f"(reach {margin:g} x H); check the initial conditions")
         self.attempts.append(attempt)
-        self.ghost_counts.append((len(self._near.received_ids), len(self._outer.received_ids)))
+        self.ghost_counts.append((len(self._near.received_ids), len(self._outer.received_ids), len(ghost_ids)))
         self._combined = combined
         self._near_index = positions_of(combined.ids, self._near.received_ids)
         self._outer_index = positions_of(combined.ids, self._outer.received_ids)

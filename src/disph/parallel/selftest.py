@@ -94,7 +94,8 @@ def run(resolution: int, cross_section_cells: int, t_end: float, out: str | None
                   rebalances=np.array(sim.decomposition.rebalances), wakeups=comm.allreduce(np.array([sim.wakeups]))[0],
                   imbalance=np.array(sim.decomposition.history), local_counts=comm.allgatherv(
                       np.array([len(sim.gas)], dtype=np.int64))[0],
-                  attempts=np.array(sim.solver.attempts))
+                  attempts=np.array(sim.solver.attempts),
+                  ghost_counts=comm.allreduce(np.array(sim.solver.ghost_counts, dtype=np.int64), "max"))
     if comm.rank == 0 and out:
         tmp = f"{out}.tmp-{os.getpid()}.npz"
         np.savez(tmp, **result)
