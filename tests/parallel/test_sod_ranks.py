@@ -116,3 +116,21 @@ def test_two_ranks_reproduce_one_process(one_process, tmp_path, name):
     momentum = (result["masses"][:, None] * result["velocities"]).sum(axis=0)
     reference_momentum = (reference["masses"][:, None] * reference["velocities"]).sum(axis=0)
     assert np.array_equal(momentum, reference_momentum)
+
+
+@pytest.mark.parametrize("fault, message", [
+    ("nan-energy", r"rank 1: ValueError: gas particle \d+: internal_energy = .*nan.* must be positive and finite"),
+    ("unequal-courant", r"rank\(s\) 1 were given other hydro/time settings"),
+])
+def test_a_failing_rank_stops_every_rank_with_its_message(fault, message):
+    """Bad input on one rank: every rank stops (never a hang), the message names the rank and
+    the problem, and no result file is written."""
+    import re
+
+    env = dict(os.environ, NUMBA_NUM_THREADS="1",
+               PYTHONPATH=os.pathsep.join([str(Path(disph.__file__).parents[1]), os.environ.get("PYTHONPATH", "")]))
+    command = [_mpirun(), "-n", "2", sys.executable, "-m", "disph.parallel.selftest", "--resolution", "16",
+               "--cross-section", "8", "--t-end", "0.02", "--inject", fault]
+    done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode != 0
+    assert re.search(message, done.stdout + done.stderr), done.stdout + done.stderr

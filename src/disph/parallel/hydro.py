@@ -29,6 +29,8 @@ neighbours, imported for that purpose.
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from ..hydro.engine import HydroConfig, HydroSolver
@@ -49,6 +51,8 @@ _LIMITER_FIELDS = ("ids", "positions", "smoothing_length", "time_bin")
 def agree_on_failure(comm: SerialCommunicator, error: Exception | None) -> None:
     """Collective: raise on every rank if any rank failed (its own error where it has one), so
     that no rank waits forever for one that stopped."""
+    if error is not None:  # said before the reduction, so an abort by another rank cannot swallow it
+        print(f"rank {comm.rank}: {type(error).__name__}: {error}", file=sys.stderr, flush=True)
     failed = np.zeros(comm.size)
     failed[comm.rank] = error is not None
     failed = comm.allreduce(failed)

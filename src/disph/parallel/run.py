@@ -19,6 +19,7 @@ with the global reductions added; a hook for the next sync time in
 from __future__ import annotations
 
 import time as _time
+import zlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,6 +31,17 @@ from ..timestepping.timeline import MAX_BIN, step_ticks
 from .comm import SerialCommunicator, world
 from .domain import Decomposition
 from .hydro import DistributedHydroSolver, agree_on_failure
+
+
+def check_same_parameters(comm: SerialCommunicator, *settings) -> None:
+    """Raise on every rank unless every rank was given equal ``settings`` (compared by repr)."""
+    digest = np.zeros(comm.size, dtype=np.int64)
+    digest[comm.rank] = zlib.crc32(repr(settings).encode())
+    digest = comm.allreduce(digest)
+    differ = np.flatnonzero(digest != digest[0])
+    if differ.size:
+        raise ValueError(f"rank(s) {', '.join(str(r) for r in differ)} were given other hydro/time settings "
+                         f"or start time than rank 0; every rank must run with the same parameters")
 
 
 def check_unique_ids(ids: np.ndarray, comm: SerialCommunicator, what: str = "gas") -> int:
@@ -63,7 +75,8 @@ class DistributedSimulation(Simulation):
         self._initialised = False
 
     def initialise(self) -> None:
-        """Check IDs, distribute by Morton key, then forces at the start time (collective)."""
+        """Check parameters and IDs, distribute by Morton key, then forces at the start time (collective)."""
+        check_same_parameters(self.comm, self.hydro, self.timestep, self.time)
         self.total_gas = check_unique_ids(self.gas.ids, self.comm)
         if self.total_gas == 0:
             raise ValueError("the run has no gas particles")

@@ -66,11 +66,22 @@ def gather_to_root(comm, gas, fields=RESULT_FIELDS) -> dict[str, np.ndarray]:
     return {k: v[order] for k, v in arrays.items()}
 
 
+FAULTS = ("nan-energy", "unequal-courant")
+"""Faults the failure tests inject on the last rank: a non-finite internal energy in its
+share of the initial conditions, or another Courant factor than the other ranks."""
+
+
 def run(resolution: int, cross_section_cells: int, t_end: float, out: str | None,
-        check_every_step: bool = False, problem_name: str = "sod", max_steps: int | None = None) -> dict:
+        check_every_step: bool = False, problem_name: str = "sod", max_steps: int | None = None,
+        fault: str | None = None) -> dict:
     comm = world()
     problem, config, settings = PROBLEMS[problem_name](resolution, cross_section_cells)
     mine = np.flatnonzero(np.arange(len(problem.gas)) % comm.size == comm.rank)
+    if fault is not None and comm.rank == comm.size - 1:
+        if fault == "nan-energy":
+            problem.gas.internal_energy[mine[0]] = np.nan
+        elif fault == "unequal-courant":
+            settings = TimeSettings(courant=settings.courant * 1.25, individual=settings.individual)
     sim = DistributedSimulation(subset(problem.gas, mine), config, timestep=settings, comm=comm)
     total = len(problem.gas)
 
@@ -112,11 +123,12 @@ def main(argv=None) -> int:
     parser.add_argument("--t-end", type=float, default=0.02)
     parser.add_argument("--out", default=None, help=".npz written by rank 0")
     parser.add_argument("--check-ids", action="store_true", help="check particle IDs across ranks every step")
+    parser.add_argument("--inject", choices=FAULTS, default=None, help="a fault on the last rank (failure tests)")
     args = parser.parse_args(argv)
     comm = world()
     try:
         result = run(args.resolution, args.cross_section, args.t_end, args.out, args.check_ids, args.problem,
-                     args.max_steps)
+                     args.max_steps, args.inject)
     except Exception:
         traceback.print_exc()
         sys.stderr.flush()
