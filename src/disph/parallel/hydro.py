@@ -46,6 +46,10 @@ prediction) and a solve moves it little more; a larger change costs one repeat."
 
 _MAX_ATTEMPTS = 8
 _LIMITER_FIELDS = ("ids", "positions", "smoothing_length", "time_bin")
+_OUTER_FIELDS = ("ids", "positions", "velocities", "masses", "internal_energy", "smoothing_length")
+"""What the second ghost layer carries: the inputs of the active ghosts' density sums and
+smoothing-length solve (its other fields stay zero: the engine neither predicts nor reads
+them for results that are kept)."""
 
 
 def agree_on_failure(comm: SerialCommunicator, error: Exception | None) -> None:
@@ -119,7 +123,8 @@ class DistributedHydroSolver:
         near = self._near.gather(gas, active, np.where(active, reach, 0.0), reach)
         near_active = self._near.refresh(gas.ids, active.astype(np.int8)) > 0
         near_reach = margin * self._near.refresh(gas.ids, self._base)  # their owner's starting support
-        outer = self._outer.gather(gas, near_active, near_reach, None, around=near["positions"], exclude=self._near)
+        outer = self._outer.gather(gas, near_active, near_reach, None, _OUTER_FIELDS, around=near["positions"],
+                                   exclude=self._near)
         ghosts = _concatenate_arrays(near, outer)
         # ghosts never evaluated yet (first step) get a placeholder support: the engine's solver
         # wants every H positive, and an inactive ghost's H enters no density sum
