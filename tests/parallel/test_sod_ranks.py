@@ -75,10 +75,15 @@ def _mpirun():
     return launcher
 
 
+def _environment():
+    """One numba thread per rank, and this checkout's disph on the ranks' path."""
+    return dict(os.environ, NUMBA_NUM_THREADS="1",
+                PYTHONPATH=os.pathsep.join([str(Path(disph.__file__).parents[1]), os.environ.get("PYTHONPATH", "")]))
+
+
 def _run_two_ranks(name, out):
     resolution, cross, t_end, max_steps = CASES[name]
-    env = dict(os.environ, NUMBA_NUM_THREADS="1",
-               PYTHONPATH=os.pathsep.join([str(Path(disph.__file__).parents[1]), os.environ.get("PYTHONPATH", "")]))
+    env = _environment()
     command = [_mpirun(), "-n", "2", sys.executable, "-m", "disph.parallel.selftest", "--problem", name,
                "--resolution", str(resolution), "--cross-section", str(cross), "--t-end", str(t_end),
                "--check-ids", "--out", str(out)]
@@ -127,10 +132,29 @@ def test_a_failing_rank_stops_every_rank_with_its_message(fault, message):
     the problem, and no result file is written."""
     import re
 
-    env = dict(os.environ, NUMBA_NUM_THREADS="1",
-               PYTHONPATH=os.pathsep.join([str(Path(disph.__file__).parents[1]), os.environ.get("PYTHONPATH", "")]))
+    env = _environment()
     command = [_mpirun(), "-n", "2", sys.executable, "-m", "disph.parallel.selftest", "--resolution", "16",
                "--cross-section", "8", "--t-end", "0.02", "--inject", fault]
     done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode != 0
     assert re.search(message, done.stdout + done.stderr), done.stdout + done.stderr
+
+
+_SPLITTER_SCRIPT = """
+import numpy as np
+from disph.parallel.comm import world
+from disph.parallel.domain import weighted_splitters
+comm = world()
+keys = np.arange(100) + 100 * comm.rank          # rank 0: keys 0..99, rank 1: keys 100..199
+weights = np.full(100, 1.0 + 2.0 * comm.rank)    # weight 1 on rank 0, 3 on rank 1: total 400
+print("splitter", int(weighted_splitters(keys[::-1].copy(), weights, comm)[0]))
+"""
+
+
+def test_splitters_balance_weight_not_count_across_ranks():
+    """Half the weight (200) lies below key 134: keys 0..99 give 100, keys 100..133 give 34 x 3."""
+    env = _environment()
+    done = subprocess.run([_mpirun(), "-n", "2", sys.executable, "-c", _SPLITTER_SCRIPT], env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert done.stdout.split().count("134") == 2, done.stdout  # both ranks agree
