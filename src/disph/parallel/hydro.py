@@ -203,6 +203,11 @@ class DistributedHydroSolver:
         self._active = np.isin(gas.ids, active_ids)
         self._wake = None
 
+    def restore_lists(self, gas: ParticleSet) -> None:
+        """Checkpoint restarts are one-process only for now (:mod:`disph.io.checkpoint`)."""
+        raise NotImplementedError("restarting a run across ranks from a checkpoint is not supported yet; "
+                                  "restart it in one process")
+
     def _combined_bins(self, gas: ParticleSet, time_bin: np.ndarray) -> np.ndarray:
         """Bins of local + ghosts in the combined order, the ghosts' read from their owners."""
         bins = np.empty(len(self._combined), dtype=np.int64)
