@@ -108,3 +108,15 @@ def test_toy_keeps_a_contact_at_rest_in_a_simulation():
     assert np.abs(gas.acceleration_hydro).max() < 1e-4 * scale
     assert np.abs(gas.velocities).max() < 1e-5 * c
     assert np.abs(ssph.acceleration_hydro).max() > 0.1 * scale
+
+
+def test_force_state_takes_the_scheme_width_and_keeps_leading_columns():
+    gas = random_gas(50, np.random.default_rng(4))
+    assert gas.force_state.shape == (50, 2)  # the particle set's default layout
+    gas.force_state[:] = np.arange(100.0).reshape(50, 2)
+    solver = HydroSolver(HydroConfig(scheme="ssph"))
+    solver.declare_fields(gas)
+    assert gas.force_state.shape == (50, 1) and gas.force_state_reference.shape == (50, 1)
+    np.testing.assert_array_equal(gas.force_state[:, 0], np.arange(0.0, 100.0, 2.0))
+    HydroSolver(HydroConfig(scheme=TOY)).declare_fields(gas)
+    assert gas.force_state.shape == (50, 3) and not gas.force_state.any()

@@ -478,9 +478,14 @@ class HydroSolver:
 
     def declare_fields(self, gas: ParticleSet) -> None:
         """Give ``gas`` the scheme's force state: ``force_state`` and ``force_state_reference``
-        with one column per ``STATE`` slot (zeros where the width changes)."""
+        with one column per ``STATE`` slot.  A wider state keeps its leading columns (a
+        checkpoint of the earlier two-slot layout, whose SSPH slot 0 is today's); a narrower
+        one becomes zeros."""
         for name in ("force_state", "force_state_reference"):
+            old = gas.arrays[name]
             gas.declare(name, (self._n_state,), np.float64)
+            if old.ndim == 2 and old.shape[1] > self._n_state:
+                gas.arrays[name][:] = old[:, : self._n_state]
 
     def _arrays(self, gas: ParticleSet) -> HydroArrays:
         n = len(gas)
