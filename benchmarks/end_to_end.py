@@ -1,7 +1,8 @@
 """Benchmark of whole runs: wall time, steps, updates/s, peak memory, accuracy, per-phase times.
 
     python3 benchmarks/end_to_end.py [--runs sod,sod_noh,evrard,sb32_ssph,sb32_disph] [--threads 2]
-                                     [--src DIR[,DIR2...]] [--repeats 1] [--json FILE]
+                                     [--src DIR[,DIR2...]] [--repeats 1] [--fast] [--max-steps N]
+                                     [--json FILE]
 
 Each run goes in its own process (``PYTHONPATH`` = the ``--src`` tree, so two source
 trees can be measured one after another on the same machine; runs are interleaved
@@ -16,13 +17,16 @@ tree by tree).  Runs:
 * ``evrard``: the example ``examples/Gravity/EvrardCollapse_3D`` (20,672 particles, DISPH,
   to t = 3, 31 snapshots); accuracy: relative energy error.
 * ``sb32_ssph`` / ``sb32_disph``: Santa Barbara 2 x 32^3 to z = 0 (default outputs);
-  accuracy: R200, M200, f_gas at z = 0.  ``--fast`` adds FAST (theory.md §7.5) runs.
+  accuracy: R200, M200, f_gas at z = 0 (each tree's default settings: FAST is on by default
+  in trees that have it there).  ``--fast`` switches FAST (theory.md §7.5) on in every run.
 
 Phases are the exclusive wall time inside named functions, wrapped at run time (no
 timers in the code itself): tree (hydro octree + reorder), lists (leaf interaction
 lists), smoothing (smoothing-length solver), density, force, predict (inactive
-particles' state), gravity build, gravity walk, step (kicks, drifts, bins, limiter,
-alpha), io (snapshots, checkpoints), python = the rest.
+particles' state), gravity build, gravity walk, limiter (the time-step limiter's neighbour
+passes), step (the per-step passes: drifts, active sets, kicks, bins, alpha, energies), io
+(snapshots, checkpoints), python = the rest.  Functions missing in a tree are skipped, so
+older trees count some per-step work (their inline NumPy passes) as python.
 """
 
 from __future__ import annotations
@@ -81,11 +85,21 @@ _PATCHES = [
     ("disph.gravity.solver", "build_gravity_tree", "gravity build"),
     ("disph.gravity.solver", "GravityTree.update", "gravity build"),
     ("disph.gravity.solver", "tree_accelerations", "gravity walk"),
+    ("disph.hydro.engine", "HydroSolver.limited_bins", "limiter"),
+    ("disph.hydro.engine", "HydroSolver.wake_candidates", "limiter"),
+    # the per-step passes: this tree's names first, then those of older trees
+    ("disph.simulation", "next_sync", "step"),
+    ("disph.simulation", "select_active", "step"),
+    ("disph.simulation", "shift_by_gravity_offset", "step"),
+    ("disph.simulation", "Simulation._drift_to", "step"),
+    ("disph.simulation", "Simulation._close_steps", "step"),
+    ("disph.simulation", "Simulation._open_steps", "step"),
     ("disph.simulation", "drift", "step"),
     ("disph.simulation", "finish_step", "step"),
     ("disph.simulation", "start_step", "step"),
     ("disph.simulation", "gravity_kick", "step"),
     ("disph.simulation", "update_alpha", "step"),
+    ("disph.simulation", "Simulation._fast_velocity_offset", "step"),
     ("disph.simulation", "Simulation._choose_bins", "step"),
     ("disph.simulation", "Simulation._record", "step"),
     ("disph.runner", "write_snapshot", "io"),
@@ -118,7 +132,7 @@ def install_timers(clock: PhaseClock) -> None:
 
 
 # -- the runs --------------------------------------------------------------------------------------------------------
-def _sod(scheme: str, with_h: bool) -> dict:
+def _sod(scheme: str, with_h: bool, fast: bool, max_steps: int | None) -> dict:
     import numpy as np
 
     from disph.exact.riemann import sample_riemann
@@ -138,10 +152,13 @@ def _sod(scheme: str, with_h: bool) -> dict:
     else:
         gas.smoothing_length[:] = 0.0
     config = HydroConfig(scheme=scheme, dim=3, gamma=problem.gamma, periodic=True, box_size=problem.box_size)
+    _capture_simulations(fast, max_steps)
     sim = Simulation(gas, config, timestep=TimeSettings(courant=0.2, individual=True))
     start = time.perf_counter()
-    sim.run(problem.t_end)
+    finished = sim.run(problem.t_end)
     wall = time.perf_counter() - start
+    if finished is False:
+        return _summary(sim, wall, {})
     x = sim.gas.positions[:, 0]
     window = np.abs(x - 1.0) < 0.5
     extra = problem.extra
@@ -160,61 +177,67 @@ def _summary(sim, wall: float, accuracy: dict) -> dict:
             "updates": updates, "updates_per_s": updates / wall, "energy_error": abs(e1 - e0) / abs(e0), **accuracy}
 
 
-def _evrard(workdir: Path, fast: bool) -> dict:
+def _capture_simulations(fast: bool, max_steps: int | None) -> list:
+    """Keep a handle on every Simulation the run makes (``--fast``: switch FAST on in each;
+    ``--max-steps``: stop each after that many steps)."""
+    from disph import simulation
+
+    made = []
+    original_init, original_run = simulation.Simulation.__post_init__, simulation.Simulation.run
+
+    def recording(self):
+        original_init(self)
+        if fast:
+            self.timestep.fast = True
+        made.append(self)
+
+    def limited(self, *args, **kwargs):
+        if max_steps is not None:
+            kwargs["max_steps"] = max_steps
+        return original_run(self, *args, **kwargs)
+
+    simulation.Simulation.__post_init__ = recording
+    simulation.Simulation.run = limited
+    return made
+
+
+def _evrard(workdir: Path, fast: bool, max_steps: int | None) -> dict:
     from disph import runner
-    from disph.config import apply_override, load_parameters
+    from disph.config import load_parameters
 
     params = load_parameters(ROOT / "examples" / "Gravity" / "EvrardCollapse_3D" / "params.toml")
     params.output.directory = str(workdir / "evrard")
-    if fast:
-        apply_override(params, "time.fast=true")
-    captured = {}
-    original = runner.Simulation
-
-    class Recording(original):  # keep a handle on the simulation for the summary
-        def __post_init__(self):
-            super().__post_init__()
-            captured["sim"] = self
-
-    runner.Simulation = Recording
+    made = _capture_simulations(fast, max_steps)
     start = time.perf_counter()
     runner.run_problem(params, progress=False)
     wall = time.perf_counter() - start
-    return _summary(captured["sim"], wall, {})
+    return _summary(made[-1], wall, {})
 
 
-def _santa_barbara(workdir: Path, scheme: str, fast: bool) -> dict:
+def _santa_barbara(workdir: Path, scheme: str, fast: bool, max_steps: int | None) -> dict:
     import numpy as np
 
-    from disph import cosmological_run
     from disph.analysis import find_cluster, load_snapshot
     from disph.cosmological_run import SantaBarbaraConfig, run_santa_barbara
 
-    captured = {}
-    original = cosmological_run.build_simulation
-
-    def recording(config):
-        sim = original(config)
-        if fast:
-            sim.timestep.fast = True
-        captured["sim"] = sim
-        return sim
-
-    cosmological_run.build_simulation = recording
+    made = _capture_simulations(fast, max_steps)
     out = workdir / f"sb32_{scheme}"
     start = time.perf_counter()
     run_santa_barbara(SantaBarbaraConfig(grid_size=32, scheme=scheme, output=str(out)), progress=False)
     wall = time.perf_counter() - start
+    if max_steps is not None and made[-1].step_count >= max_steps:
+        return _summary(made[-1], wall, {})  # stopped early: no cluster yet
     last = max(out.glob("snapshot_*.hdf5"))
     cluster = find_cluster(load_snapshot(last))
     accuracy = {"R200_kpc": float(cluster.r200), "M200_Msun": float(cluster.m200),
                 "f_gas": float(cluster.gas_fraction), "z_last": float(load_snapshot(last).redshift)}
     assert np.isfinite(cluster.r200)
-    return _summary(captured["sim"], wall, accuracy)
+    return _summary(made[-1], wall, accuracy)
 
 
-def warm_up(fast: bool) -> None:
-    """Compile (or load from the numba cache) every kernel the runs use, on tiny problems."""
+def warm_up() -> None:
+    """Compile (or load from the numba cache) every kernel the runs use, on tiny problems, with
+    FAST off and on."""
     from disph.cosmological_run import SantaBarbaraConfig, build_simulation
     from disph.gravity.solver import TreeGravity
     from disph.hydro.engine import HydroConfig
@@ -225,15 +248,16 @@ def warm_up(fast: bool) -> None:
         problem = sod_tube_3d(16)
         config = HydroConfig(scheme=scheme, dim=3, gamma=problem.gamma, periodic=True, box_size=problem.box_size)
         Simulation(problem.gas, config, timestep=TimeSettings(courant=0.2, individual=True)).run(0.2, max_steps=5)
-        problem = evrard_collapse(12)
-        Simulation(problem.gas, HydroConfig(scheme=scheme), gravity=TreeGravity(G=1.0),
-                   timestep=TimeSettings(individual=True, fast=fast)).run(1.0, max_steps=5)
-        sim = build_simulation(SantaBarbaraConfig(grid_size=16, scheme=scheme))
-        sim.timestep.fast = fast
-        sim.run(sim.time * 1.5, max_steps=5)
+        for fast in (False, True):
+            problem = evrard_collapse(12)
+            Simulation(problem.gas, HydroConfig(scheme=scheme), gravity=TreeGravity(G=1.0),
+                       timestep=TimeSettings(individual=True, fast=fast)).run(1.0, max_steps=5)
+            sim = build_simulation(SantaBarbaraConfig(grid_size=16, scheme=scheme))
+            sim.timestep.fast = fast
+            sim.run(sim.time * 1.5, max_steps=5)
 
 
-def worker(run: str, fast: bool) -> dict:
+def worker(run: str, fast: bool, max_steps: int | None) -> dict:
     import resource
 
     clock = PhaseClock()
@@ -241,11 +265,11 @@ def worker(run: str, fast: bool) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         workdir = Path(tmp)
         if run.startswith("sod"):
-            result = _sod("ssph" if run == "sod_ssph" else "disph", with_h=run != "sod_noh")
+            result = _sod("ssph" if run == "sod_ssph" else "disph", run != "sod_noh", fast, max_steps)
         elif run == "evrard":
-            result = _evrard(workdir, fast)
+            result = _evrard(workdir, fast, max_steps)
         elif run.startswith("sb32_"):
-            result = _santa_barbara(workdir, run.split("_")[1], fast)
+            result = _santa_barbara(workdir, run.split("_")[1], fast, max_steps)
         else:
             raise SystemExit(f"unknown run {run!r}; choose from {RUNS}")
     phases = dict(sorted(clock.totals.items()))
@@ -268,25 +292,26 @@ def main() -> None:
     parser.add_argument("--threads", default="2")
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--fast", action="store_true", help="switch FAST on (gravity runs)")
+    parser.add_argument("--max-steps", type=int, help="stop every run after this many steps (no accuracy then)")
     parser.add_argument("--json", help="append one JSON line per run to this file")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker == "warmup":
-        warm_up(args.fast)
+        warm_up()
         return
     if args.worker:
-        print("RESULT " + json.dumps(worker(args.worker, args.fast)))
+        print("RESULT " + json.dumps(worker(args.worker, args.fast, args.max_steps)))
         return
     for src in args.src.split(","):
         env = dict(os.environ, NUMBA_NUM_THREADS=args.threads, PYTHONPATH=src)
-        subprocess.run([sys.executable, __file__, "--worker", "warmup"] + (["--fast"] if args.fast else []),
-                       env=env, check=True)
+        subprocess.run([sys.executable, __file__, "--worker", "warmup"], env=env, check=True)
     rows = []
     for run in args.runs.split(","):
         for _ in range(args.repeats):
             for src in args.src.split(","):  # interleaved: tree after tree, same run
                 env = dict(os.environ, NUMBA_NUM_THREADS=args.threads, PYTHONPATH=src)
-                command = [sys.executable, __file__, "--worker", run] + (["--fast"] if args.fast else [])
+                command = [sys.executable, __file__, "--worker", run] + (["--fast"] if args.fast else []) \
+                    + ([f"--max-steps={args.max_steps}"] if args.max_steps is not None else [])
                 load_before = _load()
                 out = subprocess.run(command, env=env, capture_output=True, text=True, check=False)
                 if out.returncode != 0:
@@ -304,8 +329,8 @@ def main() -> None:
 
 
 def print_table(rows: list[dict]) -> None:
-    phases = ["tree", "lists", "smoothing", "density", "force", "predict", "gravity build", "gravity walk", "step",
-              "io", "python"]
+    phases = ["tree", "lists", "smoothing", "density", "force", "predict", "gravity build", "gravity walk", "limiter",
+              "step", "io", "python"]
     print("| run | src | wall [s] | steps | updates/s | peak RSS [MB] | accuracy | "
           + " | ".join(phases) + " | load (1/5/15 min) |")
     print("|" + "---|" * (8 + len(phases)))

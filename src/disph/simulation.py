@@ -14,16 +14,17 @@ from __future__ import annotations
 import time as _time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
+import numba as nb
 import numpy as np
 
 from .hydro.engine import HydroConfig, HydroSolver
 from .hydro.viscosity import update_alpha
 from .particles import ParticleSet
-from .timestepping.criteria import acceleration_timestep, courant_timestep, energy_timestep
-from .timestepping.integrator import drift, finish_step, gravity_kick, start_step, total_acceleration
-from .timestepping.timeline import MAX_BIN, aligned_bin, allowed_bin, bin_for_step, step_ticks
+from .timestepping.criteria import GRAVITY, GRAVITY_PLUS_HYDRO, NO_GRAVITY, wanted_bins
+from .timestepping.integrator import drift, finish_steps, gravity_kicks, shift_by_gravity_offset, start_steps
+from .timestepping.timeline import MAX_BIN, active_particles, aligned_bin, next_sync, raise_step_underflow, step_ticks
 
 
 class GravitySolver(Protocol):
@@ -134,61 +135,71 @@ class Simulation:
         self.history.append(self._record(0.0, 0.0, len(self.gas), len(self.dm) if self.dm is not None else 0))
 
     # -- step selection -------------------------------------------------------
-    def _wanted_steps(self, species: ParticleSet, is_gas: bool, part: str = "all") -> np.ndarray:
-        """Steps wanted by the criteria of theory.md §7.2; ``part``: "all", "hydro" or "gravity"."""
+    def _new_bins(self, species: ParticleSet, index: np.ndarray, is_gas: bool, part: str, tick: float, top_bin: int,
+                  ti_now: int, old_bins: np.ndarray) -> np.ndarray:
+        """Bins of the particles ``index`` from the criteria of theory.md §7.2 (``part``: "all",
+        "hydro" or "gravity"), capped at ``top_bin``, under the growth rule of theory.md §7.3."""
         ts = self.timestep
-        dt = np.full(len(species), ts.max_step)
-        if is_gas and part in ("all", "hydro"):
-            dt = np.minimum(dt, courant_timestep(species.smoothing_length, species.signal_velocity, ts.courant))
-            dt = np.minimum(dt, energy_timestep(species.internal_energy, species.du_dt, ts.energy_factor))
+        hydro = is_gas and part in ("all", "hydro")
+        gravity = NO_GRAVITY
         if self.gravity is not None and part in ("all", "gravity"):
-            acc = species.acceleration_gravity if part == "gravity" else total_acceleration(species)
-            dt = np.minimum(dt, acceleration_timestep(species.softening, acc, ts.acceleration_eta))
-        return dt
-
-    def _new_bins(self, species, mask, is_gas, part, tick, top_bin, ti_now, old_bins):
-        dt = self._wanted_steps(species, is_gas, part)[mask]
-        what = ("gas " if is_gas else "dark-matter ") + ("gravity time step" if part == "gravity" else "time step")
-        b = np.minimum(bin_for_step(dt, tick, what).astype(np.int64), top_bin)
-        if b.size and not self.timestep.individual:
-            b[:] = b.min()
-        return allowed_bin(b, old_bins[mask], ti_now) if ti_now > 0 else aligned_bin(b, ti_now)
+            gravity = GRAVITY_PLUS_HYDRO if (is_gas and part == "all") else GRAVITY
+        s = species
+        hydro_fields = (s.smoothing_length, s.signal_velocity, s.internal_energy, s.du_dt, s.acceleration_hydro) \
+            if is_gas else (s.time_step,) * 4 + (s.acceleration_gravity,)
+        steps = np.empty(len(index))
+        bins = np.empty(len(index), dtype=np.int64)
+        bad = wanted_bins(index, float(ts.max_step), hydro, gravity, float(ts.courant), float(ts.energy_factor),
+                          float(ts.acceleration_eta), *hydro_fields[:4], s.acceleration_gravity, hydro_fields[4],
+                          s.softening, float(tick), int(top_bin), bool(ts.individual), old_bins, int(ti_now), steps,
+                          bins)
+        if bad >= 0:
+            what = ("gas " if is_gas else "dark-matter ") + ("gravity time step" if part == "gravity" else "time step")
+            i = int(index[bad])
+            raise_step_underflow(i, f"{what} (id {int(s.ids[i])})", float(steps[bad]), tick)
+        return bins
 
     @property
     def _fast(self) -> bool:
         return self.timestep.fast and self.gravity is not None
 
-    def _choose_bins(self, ti_now: int, tick: float, top_bin: int, gas_mask: np.ndarray,
-                     dm_mask: np.ndarray | None, gas_grav_mask: np.ndarray | None = None) -> np.ndarray:
-        """New bins for the particles in the masks; returns the gas particles woken by the limiter."""
+    def _choose_bins(self, ti_now: int, tick: float, top_bin: int, active: ActiveSet) -> np.ndarray:
+        """New bins for the active particles; returns the indices of the gas particles woken by the limiter."""
         gas, dm = self.gas, self.dm
+        index = active.gas_index
         if self._fast:
-            gm = gas_mask if gas_grav_mask is None else gas_grav_mask
-            gas.grav_bin[gm] = self._new_bins(gas, gm, True, "gravity", tick, top_bin, ti_now, gas.grav_bin)
-            hydro = self._new_bins(gas, gas_mask, True, "hydro", tick, top_bin, ti_now, gas.time_bin)
-            gas.time_bin[gas_mask] = np.minimum(hydro, gas.grav_bin[gas_mask])  # theory.md §7.5: hydro <= gravity
+            grav = active.gas_grav_index
+            gas.grav_bin[grav] = self._new_bins(gas, grav, True, "gravity", tick, top_bin, ti_now, gas.grav_bin)
+            hydro = self._new_bins(gas, index, True, "hydro", tick, top_bin, ti_now, gas.time_bin)
+            gas.time_bin[index] = np.minimum(hydro, gas.grav_bin[index])  # theory.md §7.5: hydro <= gravity
         else:
-            gas.time_bin[gas_mask] = self._new_bins(gas, gas_mask, True, "all", tick, top_bin, ti_now, gas.time_bin)
-        if dm is not None and dm_mask is not None:
-            dm.time_bin[dm_mask] = self._new_bins(dm, dm_mask, False, "all", tick, top_bin, ti_now, dm.time_bin)
-        if not self.timestep.individual and dm is not None and dm_mask is not None and gas_mask.any() \
-                and dm_mask.any() and not self._fast:
-            common = min(int(gas.time_bin[gas_mask].min()), int(dm.time_bin[dm_mask].min()))
-            gas.time_bin[gas_mask] = common
-            dm.time_bin[dm_mask] = common
-        woken = np.zeros(len(gas), dtype=np.bool_)
+            gas.time_bin[index] = self._new_bins(gas, index, True, "all", tick, top_bin, ti_now, gas.time_bin)
+        if dm is not None:
+            dm.time_bin[active.dm_index] = self._new_bins(dm, active.dm_index, False, "all", tick, top_bin, ti_now,
+                                                          dm.time_bin)
+        if not self.timestep.individual and dm is not None and index.size and active.dm_index.size \
+                and not self._fast:
+            common = min(int(gas.time_bin[index].min()), int(dm.time_bin[active.dm_index].min()))
+            gas.time_bin[index] = common
+            dm.time_bin[active.dm_index] = common
         if self.timestep.limiter and self.timestep.individual:
-            # theory.md §7.4: (a) no active particle more than limiter_bins above a neighbour;
-            # (b) inactive neighbours far above an active particle are woken now.
-            limit = self.timestep.limiter_bins
-            limited = self.solver.limited_bins(gas, gas.time_bin, limit, gas_mask)
-            gas.time_bin[gas_mask] = limited[gas_mask]
-            candidates = self.solver.wake_candidates(gas, gas.time_bin, limit) & ~gas_mask
-            if candidates.any():
-                limited = self.solver.limited_bins(gas, gas.time_bin, limit, candidates)
-                woken = candidates & (limited < gas.time_bin)
-                gas.time_bin[woken] = aligned_bin(limited[woken], ti_now)
-                self.wakeups += int(woken.sum())
+            return self._limit_bins(ti_now, active)
+        return np.zeros(0, dtype=np.int64)
+
+    def _limit_bins(self, ti_now: int, active: ActiveSet) -> np.ndarray:
+        """theory.md §7.4: (a) no active particle more than limiter_bins above a neighbour;
+        (b) inactive neighbours far above an active particle are woken now (their indices returned)."""
+        gas = self.gas
+        limit = self.timestep.limiter_bins
+        limited = self.solver.limited_bins(gas, gas.time_bin, limit, active.gas)
+        gas.time_bin[active.gas_index] = limited[active.gas_index]
+        candidates = self.solver.wake_candidates(gas, gas.time_bin, limit) & ~active.gas
+        if not candidates.any():
+            return np.zeros(0, dtype=np.int64)
+        limited = self.solver.limited_bins(gas, gas.time_bin, limit, candidates)
+        woken = np.flatnonzero(candidates & (limited < gas.time_bin))
+        gas.time_bin[woken] = aligned_bin(limited[woken], ti_now)
+        self.wakeups += woken.size
         return woken
 
     # -- stepping -------------------------------------------------------------
@@ -221,12 +232,6 @@ class Simulation:
                 self.output_index = k + 1
         return True
 
-    def _fast_velocity_offset(self, t0: float, tick: float, t_now: float) -> np.ndarray:
-        gas = self.gas
-        t_grav = t0 + gas.ti_begin_grav * tick
-        dt_grav = step_ticks(gas.grav_bin) * tick
-        return gas.acceleration_gravity * (t_now - t_grav - 0.5 * dt_grav)[:, None]
-
     def _begin_segment(self, t_stop: float) -> None:
         """Lay a fresh timeline from self.time to t_stop and start everyone's first step."""
         t0 = self.time
@@ -236,85 +241,43 @@ class Simulation:
         top_bin = MAX_BIN if not np.isfinite(max_step) else int(np.clip(np.floor(np.log2(max_step / tick)), 0, MAX_BIN))
         self.segment = {"t_begin": t0, "t_stop": t_stop, "tick": tick, "top_bin": top_bin, "ti_now": 0}
         gas, dm = self.gas, self.dm
-        everyone_dm = np.ones(len(dm), dtype=np.bool_) if dm is not None else None
-        everyone_gas = np.ones(len(gas), dtype=np.bool_)
-        self._choose_bins(0, tick, top_bin, everyone_gas, everyone_dm)
+        everyone = ActiveSet.everyone(len(gas), len(dm) if dm is not None else 0)
+        self._choose_bins(0, tick, top_bin, everyone)
         if self._fast:
             gas.ti_begin_grav[:] = 0
-            gravity_kick(gas, everyone_gas, step_ticks(gas.grav_bin) * tick)
-        for s in (gas, dm):
+            gravity_kicks(gas, everyone.gas_index, step_ticks(gas.grav_bin) * tick)
+        for s, index in ((gas, everyone.gas_index), (dm, everyone.dm_index)):
             if s is not None:
                 s.ti_begin[:] = 0
                 a = s.acceleration_hydro if (self._fast and s is gas) else None
-                start_step(s, self.time, step_ticks(s.time_bin) * tick, np.ones(len(s), dtype=np.bool_), a)
+                start_steps(s, index, self.time, step_ticks(s.time_bin) * tick, a)
 
     def _run_segment(self, t_stop: float, on_step, max_steps) -> bool:
         """Integrate to t_stop on one timeline (resuming a restored one); False if stopped by max_steps."""
         if self.segment is None or self.segment["t_stop"] != t_stop:
             self._begin_segment(t_stop)
         seg = self.segment
-        t0, tick, top_bin = seg["t_begin"], seg["tick"], seg["top_bin"]
         ti_end = 1 << MAX_BIN
-        gas, dm = self.gas, self.dm
-        species = [s for s in (gas, dm) if s is not None]
         while seg["ti_now"] < ti_end:
             if max_steps is not None and self.step_count >= max_steps:
                 return False
             wall = _time.perf_counter()
-            ti_next = int(min((s.ti_begin + step_ticks(s.time_bin)).min() for s in species))
-            t_new = t0 + ti_next * tick if ti_next < ti_end else t_stop
-            for s in species:
-                drift(s, t_new - self.time, t_new)
-            if self.hydro.periodic:
-                box = np.asarray(self.hydro.box_size)[: self.hydro.dim]
-                gas.positions[:, : self.hydro.dim] %= box
-            fast = self._fast
-            gas_active = gas.ti_begin + step_ticks(gas.time_bin) == ti_next
-            dm_active = dm.ti_begin + step_ticks(dm.time_bin) == ti_next if dm is not None else None
-            gas_grav = gas.ti_begin_grav + step_ticks(gas.grav_bin) == ti_next if fast else gas_active
-            if self.gravity is not None:
-                self.gravity.compute(gas, dm, gas_grav, dm_active)
-            # the hydro solver reorders the gas (all fields together): recompute its masks after
-            if fast:
-                # theory.md §7.5 [choice]: hydro sees v + a_grav (t - t_grav - dt_grav/2), the velocity
-                # without the impulse offset of the gravity kicks.
-                offset = self._fast_velocity_offset(t0, tick, t_new)
-                gas.velocities += offset
-                self.solver.compute(gas, gas_active, validate=False, time=t_new)
-                gas.velocities -= self._fast_velocity_offset(t0, tick, t_new)
-            else:
-                self.solver.compute(gas, gas_active, validate=False, time=t_new)
-            gas_active = gas.ti_begin + step_ticks(gas.time_bin) == ti_next
-            if fast:
-                gas_grav = gas.ti_begin_grav + step_ticks(gas.grav_bin) == ti_next
-                finish_step(gas, gas_active, gas.acceleration_hydro)
-                gravity_kick(gas, gas_grav, step_ticks(gas.grav_bin) * tick)  # closing kick, theory.md §7.5
-            else:
-                gas_grav = gas_active
-                finish_step(gas, gas_active)
-            if dm is not None:
-                finish_step(dm, dm_active)
-            update_alpha(gas.alpha_visc, gas.div_v, gas.soundspeed, gas.smoothing_length, gas.time_step,
-                         self.hydro.viscosity, gas_active)
+            ti_next = min(next_sync(s.ti_begin, s.time_bin) for s in (self.gas, self.dm) if s is not None)
+            t_new = seg["t_begin"] + ti_next * seg["tick"] if ti_next < ti_end else t_stop
+            self._drift_to(t_new)
+            active = select_active(self.gas, self.dm, ti_next, self._fast)
+            self._step_forces(active, t_new)
+            # the hydro solver reordered the gas: select its active particles again
+            active = select_active(self.gas, None, ti_next, self._fast)._replace(dm=active.dm, dm_index=active.dm_index)
+            self._close_steps(active)
             dt = t_new - self.time
             self.time = t_new
             seg["ti_now"] = ti_next
             self.step_count += 1
-            n_active_gas = int(gas_active.sum())
-            n_active_dm = int(dm_active.sum()) if dm is not None else 0
             if ti_next < ti_end:
-                woken = self._choose_bins(ti_next, tick, top_bin, gas_active, dm_active, gas_grav)
-                gas_start = gas_active | woken
-                gas.ti_begin[gas_start] = ti_next
-                if fast:
-                    gas.ti_begin_grav[gas_grav] = ti_next
-                    gravity_kick(gas, gas_grav, step_ticks(gas.grav_bin) * tick)  # opening kick
-                start_step(gas, t_new, step_ticks(gas.time_bin) * tick, gas_start,
-                           gas.acceleration_hydro if fast else None)
-                if dm is not None:
-                    dm.ti_begin[dm_active] = ti_next
-                    start_step(dm, t_new, step_ticks(dm.time_bin) * tick, dm_active)
-            self.history.append(self._record(dt, _time.perf_counter() - wall, n_active_gas, n_active_dm))
+                self._open_steps(active, ti_next, t_new)
+            self.history.append(self._record(dt, _time.perf_counter() - wall, active.gas_index.size,
+                                             active.dm_index.size))
             if ti_next >= ti_end:
                 self.time = t_stop
                 self.segment = None
@@ -323,19 +286,117 @@ class Simulation:
         self.segment = None
         return True
 
+    def _drift_to(self, t_new: float) -> None:
+        """Drift everyone to ``t_new`` (theory.md §7.1), wrapping periodic gas positions into the box."""
+        box = np.asarray(self.hydro.box_size, dtype=np.float64)[: self.hydro.dim] if self.hydro.periodic else None
+        drift(self.gas, t_new - self.time, t_new, box)
+        if self.dm is not None:
+            drift(self.dm, t_new - self.time, t_new)
+
+    def _step_forces(self, active: ActiveSet, t_new: float) -> None:
+        """Gravity of the particles ending a gravity step, hydro of those ending a hydro step."""
+        gas, seg = self.gas, self.segment
+        if self.gravity is not None:
+            self.gravity.compute(gas, self.dm, active.gas_grav, active.dm)
+        if self._fast:
+            # theory.md §7.5 [choice]: hydro sees v + a_grav (t - t_grav - dt_grav/2), the velocity
+            # without the impulse offset of the gravity kicks.
+            shift_by_gravity_offset(gas, +1, seg["t_begin"], seg["tick"], t_new)
+            self.solver.compute(gas, active.gas, validate=False, time=t_new)
+            shift_by_gravity_offset(gas, -1, seg["t_begin"], seg["tick"], t_new)
+        else:
+            self.solver.compute(gas, active.gas, validate=False, time=t_new)
+
+    def _close_steps(self, active: ActiveSet) -> None:
+        """Correct the active particles with their new forces (B5, B6); FAST: the closing gravity kick."""
+        gas = self.gas
+        if self._fast:
+            finish_steps(gas, active.gas_index, gas.acceleration_hydro)
+            grav = active.gas_grav_index
+            gravity_kicks(gas, grav, step_ticks(gas.grav_bin[grav]) * self.segment["tick"])  # theory.md §7.5
+        else:
+            finish_steps(gas, active.gas_index)
+        if self.dm is not None:
+            finish_steps(self.dm, active.dm_index)
+        update_alpha(gas.alpha_visc, gas.div_v, gas.soundspeed, gas.smoothing_length, gas.time_step,
+                     self.hydro.viscosity, active.gas_index)
+
+    def _open_steps(self, active: ActiveSet, ti_now: int, t_now: float) -> None:
+        """New bins for the active particles (and those the limiter wakes), and their first half kicks."""
+        gas, dm, seg = self.gas, self.dm, self.segment
+        tick = seg["tick"]
+        woken = self._choose_bins(ti_now, tick, seg["top_bin"], active)
+        start = np.concatenate((active.gas_index, woken)) if woken.size else active.gas_index
+        gas.ti_begin[start] = ti_now
+        if self._fast:
+            grav = active.gas_grav_index
+            gas.ti_begin_grav[grav] = ti_now
+            gravity_kicks(gas, grav, step_ticks(gas.grav_bin[grav]) * tick)  # opening kick
+        start_steps(gas, start, t_now, step_ticks(gas.time_bin[start]) * tick,
+                    gas.acceleration_hydro if self._fast else None)
+        if dm is not None:
+            dm.ti_begin[active.dm_index] = ti_now
+            start_steps(dm, active.dm_index, t_now, step_ticks(dm.time_bin[active.dm_index]) * tick)
+
     # -- diagnostics ----------------------------------------------------------
     def energies(self) -> tuple[float, float, float]:
         """(kinetic, thermal, potential) energy in run units (predicted state for inactive particles)."""
-        kin = 0.0
-        pot = 0.0
-        for s in (self.gas, self.dm):
-            if s is None:
-                continue
-            kin += 0.5 * float(np.sum(s.masses * np.einsum("ij,ij->i", s.velocities, s.velocities)))
-            pot += 0.5 * float(np.sum(s.masses * s.potential))
-        therm = float(np.sum(self.gas.masses * self.gas.internal_energy))
+        kin, therm, pot = species_energies(self.gas.masses, self.gas.velocities, self.gas.potential,
+                                           self.gas.internal_energy)
+        if self.dm is not None:
+            kin_dm, _, pot_dm = species_energies(self.dm.masses, self.dm.velocities, self.dm.potential, None)
+            kin, pot = kin + kin_dm, pot + pot_dm
         return kin, therm, pot
 
     def _record(self, dt: float, wall: float, n_gas: int, n_dm: int) -> StepRecord:
         kin, therm, pot = self.energies()
         return StepRecord(self.step_count, self.time, dt, kin, therm, pot, wall, n_gas, n_dm)
+
+
+class ActiveSet(NamedTuple):
+    """The particles ending a step at one sync time, as masks and as index arrays: gas ending a
+    (hydro) step, gas ending a gravity step (FAST; else the same as the first), dark matter."""
+
+    gas: np.ndarray
+    gas_index: np.ndarray
+    gas_grav: np.ndarray
+    gas_grav_index: np.ndarray
+    dm: np.ndarray
+    dm_index: np.ndarray
+
+    @classmethod
+    def everyone(cls, n_gas: int, n_dm: int) -> ActiveSet:
+        gas, dm = np.ones(n_gas, dtype=np.bool_), np.ones(n_dm, dtype=np.bool_)
+        return cls(gas, np.arange(n_gas), gas, np.arange(n_gas), dm, np.arange(n_dm))
+
+
+def select_active(gas: ParticleSet, dm: ParticleSet | None, ti_now: int, fast: bool) -> ActiveSet:
+    """The particles whose step ends at tick ``ti_now`` (theory.md §7.3)."""
+    mask, index = active_particles(gas.ti_begin, gas.time_bin, ti_now)
+    grav, grav_index = active_particles(gas.ti_begin_grav, gas.grav_bin, ti_now) if fast else (mask, index)
+    dm_mask, dm_index = active_particles(dm.ti_begin, dm.time_bin, ti_now) if dm is not None else \
+        (np.zeros(0, dtype=np.bool_), np.zeros(0, dtype=np.int64))
+    return ActiveSet(mask, index, grav, grav_index, dm_mask, dm_index)
+
+
+@nb.njit(cache=True)
+def _energies(masses, velocities, potential, internal_energy, has_u):
+    kin = 0.0
+    pot = 0.0
+    therm = 0.0
+    for i in range(masses.size):
+        v2 = velocities[i, 0] * velocities[i, 0] + velocities[i, 1] * velocities[i, 1] \
+            + velocities[i, 2] * velocities[i, 2]
+        kin += masses[i] * v2
+        pot += masses[i] * potential[i]
+        if has_u:
+            therm += masses[i] * internal_energy[i]
+    return 0.5 * kin, therm, 0.5 * pot
+
+
+def species_energies(masses: np.ndarray, velocities: np.ndarray, potential: np.ndarray,
+                     internal_energy: np.ndarray | None) -> tuple[float, float, float]:
+    """(kinetic, thermal, potential) energy of one species in one pass (thermal 0 without u)."""
+    has_u = internal_energy is not None
+    kin, therm, pot = _energies(masses, velocities, potential, internal_energy if has_u else masses, has_u)
+    return float(kin), float(therm), float(pot)

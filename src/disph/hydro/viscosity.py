@@ -60,11 +60,10 @@ def balsara_factor(div_v, curl_v, c, h):
     return a / (a + abs(curl_v) + 1.0e-4 * c / h)
 
 
-@nb.njit(cache=True, parallel=True)
-def _update_alpha(alpha, div_v, c, h, dt, alpha_min, alpha_max, decay_constant, rosswog, active):
-    for i in nb.prange(alpha.size):
-        if not active[i]:
-            continue
+@nb.njit(cache=True)
+def _update_alpha(index, alpha, div_v, c, h, dt, alpha_min, alpha_max, decay_constant, rosswog):
+    for k in range(index.size):
+        i = index[k]
         tau = h[i] / (2.0 * decay_constant * c[i]) if c[i] > 0 else np.inf
         source = max(-div_v[i], 0.0)
         # Implicit update of d alpha/dt = -(alpha - alpha_min)/tau + S (theory.md §4.2).
@@ -77,11 +76,18 @@ def _update_alpha(alpha, div_v, c, h, dt, alpha_min, alpha_max, decay_constant, 
 
 def update_alpha(alpha: np.ndarray, div_v: np.ndarray, soundspeed: np.ndarray, smoothing_length: np.ndarray,
                  dt: np.ndarray, params: ViscosityParams, active: np.ndarray | None = None) -> None:
-    """Advance the viscosity alpha of active particles over their step ``dt`` in place."""
+    """Advance the viscosity alpha of active particles over their step ``dt`` (one per particle, or
+    one for all) in place.  ``active``: a boolean mask or an array of particle indices (None = all)."""
+    if active is None:
+        index = np.arange(alpha.size)
+    else:
+        active = np.asarray(active)
+        index = np.flatnonzero(active) if active.dtype == np.bool_ else active.astype(np.int64, copy=False)
     if not params.time_dependent:
-        alpha[:] = params.alpha_max if active is None else np.where(active, params.alpha_max, alpha)
+        alpha[index] = params.alpha_max
         return
-    act = np.ones(alpha.size, dtype=np.bool_) if active is None else active
-    dt = np.broadcast_to(np.asarray(dt, dtype=np.float64), alpha.shape).copy()
-    _update_alpha(alpha, div_v, soundspeed, smoothing_length, dt, params.alpha_min, params.alpha_max,
-                  params.decay_constant, params.rosswog, act)
+    dt = np.asarray(dt, dtype=np.float64)
+    if dt.shape != alpha.shape:
+        dt = np.broadcast_to(dt, alpha.shape).copy()
+    _update_alpha(index, alpha, div_v, soundspeed, smoothing_length, dt, params.alpha_min, params.alpha_max,
+                  params.decay_constant, params.rosswog)
