@@ -16,7 +16,8 @@ tree by tree).  Runs:
   rho, v_x, P against the exact solution in |x - 1| < 0.5.
 * ``evrard``: the example ``examples/Gravity/EvrardCollapse_3D`` (20,672 particles, DISPH,
   to t = 3, 31 snapshots); accuracy: relative energy error.
-* ``sb32_ssph`` / ``sb32_disph``: Santa Barbara 2 x 32^3 to z = 0 (default outputs);
+* ``sb32_ssph`` / ``sb32_disph``: Santa Barbara 2 x 32^3 to z = 0 (default outputs; ``sbN_...``
+  for 2 x N^3, e.g. ``sb16_disph``, the main job);
   accuracy: R200, M200, f_gas at z = 0 (each tree's default settings: FAST is on by default
   in trees that have it there).  ``--fast`` switches FAST (theory.md §7.5) on in every run.
 
@@ -34,6 +35,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import statistics
 import subprocess
 import sys
@@ -42,7 +44,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-RUNS = ("sod", "sod_noh", "sod_ssph", "evrard", "sb32_ssph", "sb32_disph")
+RUNS = ("sod", "sod_noh", "sod_ssph", "evrard", "sb32_ssph", "sb32_disph", "sbN_ssph", "sbN_disph")
 
 
 # -- phase timers (installed in the worker) ----------------------------------------------------------------------
@@ -214,16 +216,16 @@ def _evrard(workdir: Path, fast: bool, max_steps: int | None) -> dict:
     return _summary(made[-1], wall, {})
 
 
-def _santa_barbara(workdir: Path, scheme: str, fast: bool, max_steps: int | None) -> dict:
+def _santa_barbara(workdir: Path, grid_size: int, scheme: str, fast: bool, max_steps: int | None) -> dict:
     import numpy as np
 
     from disph.analysis import find_cluster, load_snapshot
     from disph.cosmological_run import SantaBarbaraConfig, run_santa_barbara
 
     made = _capture_simulations(fast, max_steps)
-    out = workdir / f"sb32_{scheme}"
+    out = workdir / f"sb{grid_size}_{scheme}"
     start = time.perf_counter()
-    run_santa_barbara(SantaBarbaraConfig(grid_size=32, scheme=scheme, output=str(out)), progress=False)
+    run_santa_barbara(SantaBarbaraConfig(grid_size=grid_size, scheme=scheme, output=str(out)), progress=False)
     wall = time.perf_counter() - start
     if max_steps is not None and made[-1].step_count >= max_steps:
         return _summary(made[-1], wall, {})  # stopped early: no cluster yet
@@ -268,8 +270,9 @@ def worker(run: str, fast: bool, max_steps: int | None) -> dict:
             result = _sod("ssph" if run == "sod_ssph" else "disph", run != "sod_noh", fast, max_steps)
         elif run == "evrard":
             result = _evrard(workdir, fast, max_steps)
-        elif run.startswith("sb32_"):
-            result = _santa_barbara(workdir, run.split("_")[1], fast, max_steps)
+        elif re.fullmatch(r"sb\d+_(ssph|disph)", run):
+            grid, scheme = run[2:].split("_")
+            result = _santa_barbara(workdir, int(grid), scheme, fast, max_steps)
         else:
             raise SystemExit(f"unknown run {run!r}; choose from {RUNS}")
     phases = dict(sorted(clock.totals.items()))

@@ -340,7 +340,10 @@ class Simulation:
 
     # -- diagnostics ----------------------------------------------------------
     def energies(self) -> tuple[float, float, float]:
-        """(kinetic, thermal, potential) energy in run units (predicted state for inactive particles)."""
+        """(kinetic, thermal, potential) energy in run units (predicted state for inactive particles).
+
+        One compiled pass per species, summing in particle order (round-off ~1e-14 relative at
+        10^4-10^5 particles; recorded every step in ``history``)."""
         kin, therm, pot = species_energies(self.gas.masses, self.gas.velocities, self.gas.potential,
                                            self.gas.internal_energy)
         if self.dm is not None:
