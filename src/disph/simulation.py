@@ -145,12 +145,16 @@ class Simulation:
         if self.gravity is not None and part in ("all", "gravity"):
             gravity = GRAVITY_PLUS_HYDRO if (is_gas and part == "all") else GRAVITY
         s = species
-        hydro_fields = (s.smoothing_length, s.signal_velocity, s.internal_energy, s.du_dt, s.acceleration_hydro) \
-            if is_gas else (s.time_step,) * 4 + (s.acceleration_gravity,)
+        if is_gas:
+            h, v_sig, u, du_dt, a_hydro = (s.smoothing_length, s.signal_velocity, s.internal_energy, s.du_dt,
+                                           s.acceleration_hydro)
+        else:  # placeholders of the right types, never read
+            h = v_sig = u = du_dt = s.time_step
+            a_hydro = s.acceleration_gravity
         steps = np.empty(len(index))
         bins = np.empty(len(index), dtype=np.int64)
         bad = wanted_bins(index, float(ts.max_step), hydro, gravity, float(ts.courant), float(ts.energy_factor),
-                          float(ts.acceleration_eta), *hydro_fields[:4], s.acceleration_gravity, hydro_fields[4],
+                          float(ts.acceleration_eta), h, v_sig, u, du_dt, s.acceleration_gravity, a_hydro,
                           s.softening, float(tick), int(top_bin), bool(ts.individual), old_bins, int(ti_now), steps,
                           bins)
         if bad >= 0:
