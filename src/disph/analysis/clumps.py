@@ -52,7 +52,8 @@ UNBINDING_THETA = 0.7
 |E| < 1e-3 |phi|, which is immaterial for a bound/unbound decision."""
 
 
-@nb.njit(cache=True)
+# The helpers of _sweep are inlined into it: as separate kernels they add ~0.4 s CPU to a cold-cache compile.
+@nb.njit(cache=True, inline="always")
 def _two_densest_before(i, r, rank, neighbours):
     """The two local particles of ``i`` that come before rank ``r`` in the sweep, densest first (-1: none)."""
     n = rank.shape[0]
@@ -77,7 +78,7 @@ def _two_densest_before(i, r, rank, neighbours):
     return best1, best2
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _merge_at_saddle(ha, hb, head, nxt, tail, length, cand_head, cand_len, n_cand, min_length, register_both):
     """Register the groups of heads ``ha`` and ``hb`` as candidates and merge them; returns (head, n_cand).
 

@@ -193,7 +193,8 @@ def _energies(
     return kinetic, thermal, potential
 
 
-@nb.njit(cache=True)
+# The helpers of _run are inlined into it: as separate kernels they add ~1.5 s CPU to a cold-cache compile.
+@nb.njit(cache=True, inline="always")
 def _time_step(node_r, node_v, rho, pressure, gravity_mass, gamma, c_quadratic, c_linear, courant) -> float:
     """Courant limit (sound + viscous signal) and free-fall limit, the smaller of the two."""
     n_shells = rho.size
@@ -211,7 +212,7 @@ def _time_step(node_r, node_v, rho, pressure, gravity_mass, gamma, c_quadratic, 
     return dt
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _heat_shells(v_half, volume, new_volume, u, rho, pressure, q_visc, total_pressure, dm, gamma, c_quadratic,
                  c_linear) -> None:
     """Viscous pressure q^{n+1/2} and the implicit, time-centred energy update of every shell (module docstring)."""
@@ -236,7 +237,7 @@ def _heat_shells(v_half, volume, new_volume, u, rho, pressure, q_visc, total_pre
         volume[k] = new_volume[k]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _record(row, profile_row, profile_flags, energies, saved_r, saved_v, saved_u, node_r, node_v, u, node_mass,
             gravity_mass, dm) -> int:
     """Store the energies of stop ``row`` (and its profile if flagged); returns the next profile row."""
