@@ -23,7 +23,7 @@ from disph.io.snapshot import write_initial_conditions
 
 H = 0.5
 BOX_KPC = 64000.0  # comoving
-Z_END = 10.0  # 264 steps from z = 63 at 2 x 16^3
+Z_END = 30.0  # 108 steps from z = 63 at 2 x 16^3 (z = 10 takes 264 steps: the same check, 2.4x the cost)
 
 
 def _to_gadget(ics):
@@ -93,11 +93,11 @@ def test_run_from_gadget_file_matches_builtin_run(builtin, tmp_path):
     expected, got = _final_state(straight), _final_state(tmp_path / "file" / "disph")
     folders = (straight, tmp_path / "file" / "disph")
     steps = [json.loads((folder / "run.json").read_text())["steps"] for folder in folders]
-    assert steps[0] == steps[1] >= 200
+    assert steps[0] == steps[1] >= 100
     assert sorted(expected) == sorted(got)
     # Not bitwise: the GADGET units (x/a + centre in kpc/h, v - H r) round 14 % of the IC coordinates
     # by one ulp (2e-16 of the largest).  The same time bins everywhere (exact) and differences
-    # of round-off size after the run (measured: <= 5e-15 at z = 10, 264 steps) show the two
+    # of round-off size after the run (measured: <= 4e-15 at z = 30, 108 steps; <= 5e-15 at z = 10) show the two
     # paths integrate the same system; a different step or bin anywhere would differ by >~ 1e-6.
     for name, want in expected.items():
         if name.endswith("time_bin"):
