@@ -3,9 +3,10 @@
 One traversal per *group* of targets (Makino 1991b "tree with GRAPE"): a group is the set of
 targets inside one small tree node, and the opening criterion is evaluated against the tight
 bounding box of those targets, so each target's interaction list is a refinement of the one its
-own per-particle walk would give (never a coarser cell).  The traversal fills two structure-of-arrays lists
-(particles, accepted cells) and the forces are then summed target by target over contiguous
-arrays, which the compiler vectorises.  A group of one target is the per-particle walk.
+own per-particle walk would give (never a coarser cell).  The traversal fills two structure-of-arrays
+lists (particles, accepted cells); the forces are then summed entry by entry over the lists, each
+entry for all the group's targets at once (the targets are the vector lanes, so every target adds
+its terms in list order).  A group of one target is the per-particle walk.
 
 Everything here works in the tree's sorted (Morton) order; :mod:`disph.gravity` maps to and
 from the caller's order.  Units: any consistent set, G is applied by the caller's wrapper.
@@ -159,10 +160,71 @@ def _quadrupole_term(dx, dy, dz, rinv, m, txx, txy, txz, tyy, tyz, tzz, tau):
 
 # Fast-math flags without "reassoc": a reassociating compiler may sum in a different order
 # in a fresh compile and in code loaded from the numba cache (measured: the walk's results then
-# differ at round-off between the two).  Instead, the pair terms are computed in one loop into a
-# work array (element by element, which vectorises as written) and summed in a second loop in
-# a fixed order, so every build gives the same bits.
+# differ at round-off between the two).  Instead the loops run over the group's TARGETS for one
+# list entry at a time: every target adds its terms in list order (a fixed order, whatever the
+# vector width), and the targets are independent lanes, which vectorises without reassociation.
 _FASTMATH = {"nnan", "ninf", "nsz", "arcp", "afn", "contract"}
+
+
+@nb.njit(cache=True, fastmath=_FASTMATH, error_model="numpy")
+def _add_particles(nt, tx, ty, tz, te2, ax, ay, az, ap, n, px, py, pz, pm, pe2, fast):
+    """Add the particle terms of list entries 0..n-1 to the accumulators of targets 0..nt-1."""
+    for j in range(n):
+        sx = px[j]
+        sy = py[j]
+        sz = pz[j]
+        sm = pm[j]
+        se2 = pe2[j]
+        for t in range(nt):
+            dx = tx[t] - sx
+            dy = ty[t] - sy
+            dz = tz[t] - sz
+            r2 = dx * dx + dy * dy + dz * dz + (te2[t] + se2)
+            # The compiler makes one loop per branch (``fast`` is loop-invariant); this loop is bound
+            # by the square root and division, so the estimate pays.
+            rinv = _fast_inverse_sqrt(r2) if fast else 1.0 / np.sqrt(r2)
+            fx, fy, fz, phi = _particle_term(dx, dy, dz, rinv, sm)
+            ax[t] += fx
+            ay[t] += fy
+            az[t] += fz
+            ap[t] += phi
+
+
+@nb.njit(cache=True, fastmath=_FASTMATH, error_model="numpy")
+def _add_cells_quadrupole(nt, tx, ty, tz, te2, ax, ay, az, ap, n, clist):
+    """Add the quadrupole terms of accepted cells 0..n-1 (rows of :func:`_interaction_lists`'
+    ``clist``) to the accumulators of targets 0..nt-1."""
+    # Exact 1/sqrt here: this loop is bound by its multiply-adds, and the hardware square root and
+    # division run beside them (the estimate + Newton step would only add multiply-adds).
+    for j in range(n):
+        sx = clist[0, j]
+        sy = clist[1, j]
+        sz = clist[2, j]
+        sm = clist[3, j]
+        se2 = clist[4, j]
+        txx = clist[5, j]
+        txy = clist[6, j]
+        txz = clist[7, j]
+        tyy = clist[8, j]
+        tyz = clist[9, j]
+        tzz = clist[10, j]
+        tau = clist[11, j]
+        for t in range(nt):
+            dx = tx[t] - sx
+            dy = ty[t] - sy
+            dz = tz[t] - sz
+            rinv = 1.0 / np.sqrt(dx * dx + dy * dy + dz * dz + (te2[t] + se2))
+            fx, fy, fz, phi = _quadrupole_term(dx, dy, dz, rinv, sm, txx, txy, txz, tyy, tyz, tzz, tau)
+            ax[t] += fx
+            ay[t] += fy
+            az[t] += fz
+            ap[t] += phi
+
+
+# Groups with fewer active targets than this (e.g. the few active particles of a block step)
+# are summed target by target instead: the pair terms go into a work array along the list
+# (vectorised), which is then summed in a fixed order (four interleaved partial sums).
+_LANE_MIN = 12
 
 
 @nb.njit(inline="always", error_model="numpy")
@@ -231,11 +293,6 @@ def _sum_cells_quadrupole(xi, yi, zi, e2i, n, cx, cy, cz, cm, ce2, txx, txy, txz
     return _sum_terms(wx, wy, wz, wp, n)
 
 
-@nb.njit(cache=True, fastmath=_FASTMATH, error_model="numpy")
-def _sum_cells_monopole(xi, yi, zi, e2i, n, cx, cy, cz, cm, ce2, fast, work):
-    return _sum_particles(xi, yi, zi, e2i, n, cx, cy, cz, cm, ce2, fast, work)
-
-
 @nb.njit(cache=True)
 def _interaction_lists(bx0, by0, bz0, bx1, by1, bz1, xs, ys, zs, ms, e2s, first_child, num_children,
                        node_start, node_count, nodes, small_cell, plist, clist, stack):
@@ -297,6 +354,82 @@ def _interaction_lists(bx0, by0, bz0, bx1, by1, bz1, xs, ys, zs, ms, e2s, first_
     return npart, ncell
 
 
+@nb.njit(cache=True)
+def _group_box(targets, t0, t1, xs, ys, zs):
+    """Tight bounding box (x0, y0, z0, x1, y1, z1) of the targets ``targets[t0:t1]``."""
+    bx0 = np.inf
+    by0 = np.inf
+    bz0 = np.inf
+    bx1 = -np.inf
+    by1 = -np.inf
+    bz1 = -np.inf
+    for t in range(t0, t1):
+        k = targets[t]
+        bx0 = min(bx0, xs[k])
+        by0 = min(by0, ys[k])
+        bz0 = min(bz0, zs[k])
+        bx1 = max(bx1, xs[k])
+        by1 = max(by1, ys[k])
+        bz1 = max(bz1, zs[k])
+    return bx0, by0, bz0, bx1, by1, bz1
+
+
+@nb.njit(cache=True)
+def _load_targets(targets, t0, t1, xs, ys, zs, e2s, tile, acc_tile):
+    """Copy the group's targets into ``tile`` (rows x, y, z, eps^2) and zero ``acc_tile``."""
+    for t in range(t1 - t0):
+        k = targets[t0 + t]
+        tile[0, t] = xs[k]
+        tile[1, t] = ys[k]
+        tile[2, t] = zs[k]
+        tile[3, t] = e2s[k]
+        for c in range(4):
+            acc_tile[c, t] = 0.0
+
+
+@nb.njit(cache=True)
+def _sum_group_lanes(nt, tile, acc_tile, npart, plist, ncell, clist, quadrupole, fast):
+    """Accumulate the group's particle list, then its cell list, into ``acc_tile`` (no G)."""
+    tx = tile[0]
+    ty = tile[1]
+    tz = tile[2]
+    te2 = tile[3]
+    ax = acc_tile[0]
+    ay = acc_tile[1]
+    az = acc_tile[2]
+    ap = acc_tile[3]
+    _add_particles(nt, tx, ty, tz, te2, ax, ay, az, ap, npart, plist[0], plist[1], plist[2], plist[3], plist[4],
+                   fast)
+    if quadrupole:
+        _add_cells_quadrupole(nt, tx, ty, tz, te2, ax, ay, az, ap, ncell, clist)
+    else:
+        _add_particles(nt, tx, ty, tz, te2, ax, ay, az, ap, ncell, clist[0], clist[1], clist[2], clist[3],
+                       clist[4], fast)
+
+
+@nb.njit(cache=True)
+def _sum_group_one_by_one(nt, tile, acc_tile, npart, plist, ncell, clist, quadrupole, fast, work):
+    """As :func:`_sum_group_lanes`, target by target through the work array."""
+    for t in range(nt):
+        xi = tile[0, t]
+        yi = tile[1, t]
+        zi = tile[2, t]
+        e2i = tile[3, t]
+        ax, ay, az, phi = _sum_particles(xi, yi, zi, e2i, npart, plist[0], plist[1], plist[2], plist[3], plist[4],
+                                         fast, work)
+        if quadrupole:
+            bx, by, bz, bphi = _sum_cells_quadrupole(xi, yi, zi, e2i, ncell, clist[0], clist[1], clist[2], clist[3],
+                                                     clist[4], clist[5], clist[6], clist[7], clist[8], clist[9],
+                                                     clist[10], clist[11], work)
+        else:
+            bx, by, bz, bphi = _sum_particles(xi, yi, zi, e2i, ncell, clist[0], clist[1], clist[2], clist[3],
+                                              clist[4], fast, work)
+        acc_tile[0, t] = ax + bx
+        acc_tile[1, t] = ay + by
+        acc_tile[2, t] = az + bz
+        acc_tile[3, t] = phi + bphi
+
+
 @nb.njit(cache=True, parallel=True, error_model="numpy")
 def walk_groups(xs, ys, zs, ms, e2s, targets, group_offsets, first_child, num_children, node_start,
                 node_count, nodes, quadrupole, fast, small_cell, chunk_bounds, chunk_order,
@@ -308,32 +441,20 @@ def walk_groups(xs, ys, zs, ms, e2s, targets, group_offsets, first_child, num_ch
     Writes ``acc[t]``, ``pot[t]`` (without G; the self term removed) for each target slot t and
     ``list_sizes[g] = (particles, cells)`` of group g's interaction lists.
     """
-    ntasks = chunk_order.size
-    for task in nb.prange(ntasks):
+    for task in nb.prange(chunk_order.size):
         pcap = 4096
         ccap = 2048
         plist = np.empty((5, pcap))
         clist = np.empty((12, ccap))
         work = np.empty((4, pcap))
+        tile = np.empty((4, 256))
+        acc_tile = np.empty((4, 256))
         stack = np.empty(1024, dtype=np.int64)  # depth <= 21 levels x 7 siblings waiting
         chunk = chunk_order[task]
         for g in range(chunk_bounds[chunk], chunk_bounds[chunk + 1]):
             t0 = group_offsets[g]
             t1 = group_offsets[g + 1]
-            bx0 = np.inf
-            by0 = np.inf
-            bz0 = np.inf
-            bx1 = -np.inf
-            by1 = -np.inf
-            bz1 = -np.inf
-            for t in range(t0, t1):
-                k = targets[t]
-                bx0 = min(bx0, xs[k])
-                by0 = min(by0, ys[k])
-                bz0 = min(bz0, zs[k])
-                bx1 = max(bx1, xs[k])
-                by1 = max(by1, ys[k])
-                bz1 = max(bz1, zs[k])
+            bx0, by0, bz0, bx1, by1, bz1 = _group_box(targets, t0, t1, xs, ys, zs)
             while True:
                 npart, ncell = _interaction_lists(bx0, by0, bz0, bx1, by1, bz1, xs, ys, zs, ms, e2s, first_child,
                                                   num_children, node_start, node_count, nodes, small_cell,
@@ -347,38 +468,18 @@ def walk_groups(xs, ys, zs, ms, e2s, targets, group_offsets, first_child, num_ch
                 work = np.empty((4, pcap))
             list_sizes[g, 0] = npart
             list_sizes[g, 1] = ncell
-            px = plist[0]
-            py = plist[1]
-            pz = plist[2]
-            pm = plist[3]
-            pe2 = plist[4]
-            cx = clist[0]
-            cy = clist[1]
-            cz = clist[2]
-            cm = clist[3]
-            ce2 = clist[4]
-            txx = clist[5]
-            txy = clist[6]
-            txz = clist[7]
-            tyy = clist[8]
-            tyz = clist[9]
-            tzz = clist[10]
-            tau = clist[11]
-            for t in range(t0, t1):
-                k = targets[t]
-                xi = xs[k]
-                yi = ys[k]
-                zi = zs[k]
-                e2i = e2s[k]
-                ax, ay, az, phi = _sum_particles(xi, yi, zi, e2i, npart, px, py, pz, pm, pe2, fast, work)
-                if quadrupole:
-                    bx, by, bz, bphi = _sum_cells_quadrupole(
-                        xi, yi, zi, e2i, ncell, cx, cy, cz, cm, ce2, txx, txy, txz, tyy, tyz, tzz, tau, work)
-                else:
-                    bx, by, bz, bphi = _sum_cells_monopole(
-                        xi, yi, zi, e2i, ncell, cx, cy, cz, cm, ce2, fast, work)
-                acc[t, 0] = ax + bx
-                acc[t, 1] = ay + by
-                acc[t, 2] = az + bz
+            if t1 - t0 > tile.shape[1]:
+                tile = np.empty((4, t1 - t0))
+                acc_tile = np.empty((4, t1 - t0))
+            _load_targets(targets, t0, t1, xs, ys, zs, e2s, tile, acc_tile)
+            if t1 - t0 >= _LANE_MIN:
+                _sum_group_lanes(t1 - t0, tile, acc_tile, npart, plist, ncell, clist, quadrupole, fast)
+            else:
+                _sum_group_one_by_one(t1 - t0, tile, acc_tile, npart, plist, ncell, clist, quadrupole, fast, work)
+            for t in range(t1 - t0):
+                acc[t0 + t, 0] = acc_tile[0, t]
+                acc[t0 + t, 1] = acc_tile[1, t]
+                acc[t0 + t, 2] = acc_tile[2, t]
                 # The target itself is in its own (always opened) leaf: remove -m_i / sqrt(2 eps_i^2).
-                pot[t] = phi + bphi + ms[k] / np.sqrt(2.0 * e2i)
+                k = targets[t0 + t]
+                pot[t0 + t] = acc_tile[3, t] + ms[k] / np.sqrt(2.0 * e2s[k])
