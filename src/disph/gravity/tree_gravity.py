@@ -88,6 +88,24 @@ def _groups(tree: Octree, sorted_targets: np.ndarray, grouped: bool, group_size:
     return np.unique(np.append(first_target, sorted_targets.size)).astype(np.int64)
 
 
+def _check_walk_inputs(tree: Octree, moments: GravityMoments, n: int, group_size: int) -> None:
+    _check_tree(tree, n)
+    if moments.mass.shape != (tree.num_nodes,):
+        raise ValueError("moments do not belong to this tree (node counts differ)")
+    if group_size < 1:
+        raise ValueError(f"group_size must be >= 1, got {group_size}")
+
+
+def _sorted_targets(tree: Octree, rank: np.ndarray, idx: np.ndarray | None):
+    """The targets as ascending tree slots, and where each slot's result goes in the output:
+    slot t belongs to particle ``tree.order[t]`` (all particles) or to active entry ``perm[t]``."""
+    if idx is None:
+        return np.arange(tree.num_particles, dtype=np.int64), tree.order
+    target_rank = rank[idx]
+    perm = np.argsort(target_rank, kind="stable")
+    return target_rank[perm], perm
+
+
 def tree_accelerations(
     tree: Octree,
     moments: GravityMoments,
@@ -134,24 +152,14 @@ def tree_accelerations(
     """
     positions, masses, softening = _check_particles(positions, masses, softening)
     n = positions.shape[0]
-    _check_tree(tree, n)
-    if moments.mass.shape != (tree.num_nodes,):
-        raise ValueError("moments do not belong to this tree (node counts differ)")
+    _check_walk_inputs(tree, moments, n, group_size)
     theta = check_scalar("theta", theta)
     theta_softening = check_scalar("theta_softening", theta_softening)
     G = check_scalar("G", G)
-    if group_size < 1:
-        raise ValueError(f"group_size must be >= 1, got {group_size}")
     idx = active_indices(active, n)
 
-    order = tree.order
-    xs, ys, zs, ms, e2s, rank = sorted_particle_arrays(positions, masses, softening, order)
-    if idx is None:
-        sorted_targets = np.arange(n, dtype=np.int64)
-    else:
-        target_rank = rank[idx]
-        perm = np.argsort(target_rank, kind="stable")
-        sorted_targets = target_rank[perm]
+    xs, ys, zs, ms, e2s, rank = sorted_particle_arrays(positions, masses, softening, tree.order)
+    sorted_targets, destination = _sorted_targets(tree, rank, idx)
     offsets = _groups(tree, sorted_targets, grouped, group_size)
     acc_sorted = np.empty((sorted_targets.size, 3))
     pot_sorted = np.empty(sorted_targets.size)
@@ -165,10 +173,6 @@ def tree_accelerations(
     with np.errstate(over="ignore", invalid="ignore"):  # overflow is reported below, per particle
         acc_sorted *= G
         pot_sorted *= G
-
-    # Back to the caller's order: slot t of the sorted targets belongs to particle order[t] (all
-    # particles) or to active entry perm[t].
-    destination = order if idx is None else perm
     acc = np.empty_like(acc_sorted)
     pot = np.empty_like(pot_sorted)
     scatter_rows(acc_sorted, destination, acc)
