@@ -2,8 +2,9 @@
 
 import numpy as np
 
+from disph.gravity.solver import TreeGravity
 from disph.hydro.engine import HydroConfig
-from disph.ics.problems import sedov_3d
+from disph.ics.problems import evrard_collapse, sedov_3d
 from disph.io.checkpoint import load_checkpoint, save_checkpoint
 from disph.simulation import Simulation, TimeSettings
 
@@ -46,5 +47,31 @@ def test_restart_from_a_synchronised_time_is_bit_identical(tmp_path):
     resumed.run(0.004, [0.002], max_steps=60)
 
     assert resumed.step_count == straight.step_count and resumed.time == straight.time
+    for name, array in straight.gas.arrays.items():
+        assert np.array_equal(array, resumed.gas.arrays[name]), name
+
+
+def make_gravity_sim():
+    problem = evrard_collapse(n_particles=500)
+    config = HydroConfig(scheme="disph", dim=3, gamma=problem.gamma, periodic=False)
+    sim = Simulation(problem.gas, config, gravity=TreeGravity(G=1.0),
+                     timestep=TimeSettings(individual=True, limiter=True))
+    return sim
+
+
+def test_restart_with_a_kept_gravity_tree_is_bit_identical(tmp_path):
+    """The gravity tree kept between steps is saved, so the resumed run refreshes the same tree."""
+    straight = make_gravity_sim()
+    straight.run(1.0, [1.0], max_steps=30)
+    first = make_gravity_sim()
+    for steps in range(10, 25):  # stop where the checkpoint falls between two rebuilds
+        first.run(1.0, [1.0], max_steps=steps)
+        if first.gravity._kept.refreshes > 0:
+            break
+    assert first.gravity._kept.refreshes > 0
+    resumed, _ = load_checkpoint(save_checkpoint(tmp_path / "checkpoint.hdf5", first))
+    assert resumed.gravity._kept.refreshes == first.gravity._kept.refreshes
+    resumed.run(1.0, [1.0], max_steps=30)
+    assert resumed.step_count == straight.step_count == 30
     for name, array in straight.gas.arrays.items():
         assert np.array_equal(array, resumed.gas.arrays[name]), name

@@ -6,6 +6,9 @@ Typical use, every step::
     tree, moments = build_gravity_tree(x, m, eps)
     acc, pot = tree_accelerations(tree, moments, x, m, eps, active=active, G=G)
 
+In the run loop :class:`TreeGravity` keeps the tree between steps and refreshes it (moments and
+enclosing cubes from the drifted positions, theory.md §6.2) on steps with few targets.
+
 Units: any consistent set (length, mass, time), with G given in them; accelerations are
 length/time^2 and potentials length^2/time^2.  Softenings are Plummer lengths eps_i, combined
 per pair as eps_i^2 + eps_j^2 (theory.md §6.1).  The potential excludes the self term.
@@ -13,7 +16,9 @@ per pair as eps_i^2 + eps_j^2 (theory.md §6.1).  The potential excludes the sel
 Choices beyond theory.md §6.2, all keeping its criterion (l/d < theta from the centre of mass,
 10 %-enlarged containment guard, softening criterion) as the floor:
 * targets are walked in groups (tree nodes of <= 256 particles, distance taken to the tight box
-  of the group's active targets), so each target's list is a refinement of its own walk's;
+  of the group's active targets), so each target's list is a refinement of its own walk's; each
+  list entry is summed for all the group's targets at once (targets as vector lanes, terms added
+  in list order: no reassociation, results independent of the numba cache state);
 * accepted cells of <= 2 particles are summed particle by particle (exact, no dearer);
 * particle–particle terms seed 1/sqrt with the float32 estimate plus one float64 Newton step
   (relative error < 1e-13) when every r^2 + eps_i^2 + eps_j^2 fits in float32's range.

@@ -189,3 +189,57 @@ def compute_moments_unchecked(tree: Octree, positions: np.ndarray, masses: np.nd
     _combine_up(tree.node_first_child, tree.node_num_children, tree.node_count, tree.node_centre,
                 mass, com, e2mean, e2min, e2max, smom)
     return GravityMoments(mass, com, e2mean, e2min, e2max, smom)
+
+
+@nb.njit(cache=True, parallel=True)
+def _leaf_extents(positions, order, leaves, start, count, lo, hi):
+    for li in nb.prange(leaves.size):
+        node = leaves[li]
+        for d in range(3):
+            lo[node, d] = np.inf
+            hi[node, d] = -np.inf
+        for k in range(start[node], start[node] + count[node]):
+            p = order[k]
+            for d in range(3):
+                lo[node, d] = min(lo[node, d], positions[p, d])
+                hi[node, d] = max(hi[node, d], positions[p, d])
+
+
+@nb.njit(cache=True)
+def _enclosing_cubes(first_child, num_children, cell_centre, cell_half, lo, hi, centre, half):
+    # Children have larger indices than parents: a reverse sweep is bottom-up.
+    for node in range(first_child.size - 1, -1, -1):
+        c0 = first_child[node]
+        if c0 >= 0:
+            for d in range(3):
+                lo[node, d] = np.inf
+                hi[node, d] = -np.inf
+            for c in range(c0, c0 + num_children[node]):
+                for d in range(3):
+                    lo[node, d] = min(lo[node, d], lo[c, d])
+                    hi[node, d] = max(hi[node, d], hi[c, d])
+        h = 0.0
+        for d in range(3):
+            a = min(lo[node, d], cell_centre[node, d] - cell_half[node])
+            b = max(hi[node, d], cell_centre[node, d] + cell_half[node])
+            centre[node, d] = 0.5 * (a + b)
+            h = max(h, 0.5 * (b - a))
+        half[node] = h
+
+
+def enclosing_cubes(tree: Octree, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centres (M, 3) and half sides (M,) of cubes that contain both each node's cell of ``tree``
+    and the node's particles at ``positions`` [length].
+
+    For a tree built from these positions the cubes are the cells (to round-off); after a drift they
+    grow with the particles that left their cell, so an opening criterion that uses them (side
+    over distance, theory.md §6.2) stays valid for the drifted tree."""
+    m = tree.num_nodes
+    lo = np.empty((m, 3))
+    hi = np.empty((m, 3))
+    centre = np.empty((m, 3))
+    half = np.empty(m)
+    _leaf_extents(positions, tree.order, tree.leaves, tree.node_start, tree.node_count, lo, hi)
+    _enclosing_cubes(tree.node_first_child, tree.node_num_children, tree.node_centre, tree.node_half_size, lo, hi,
+                     centre, half)
+    return centre, half

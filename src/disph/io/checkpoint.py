@@ -78,6 +78,10 @@ def save_checkpoint(path, sim: Simulation, metadata: dict | None = None) -> Path
                 group = f.create_group(name)
                 for field, array in species.arrays.items():
                     group.create_dataset(field, data=array)
+            if sim.gravity is not None and hasattr(sim.gravity, "tree_state"):
+                tree_group = f.create_group("gravity_tree")  # the kept tree, so a restart walks the same one
+                for name, array in sim.gravity.tree_state(sim.gas, sim.dm).items():
+                    tree_group.create_dataset(name, data=array)
             history = f.create_group("history")
             for field in dataclasses.fields(StepRecord):
                 history.create_dataset(field.name, data=np.array([getattr(r, field.name) for r in sim.history]))
@@ -109,6 +113,7 @@ def load_checkpoint(path) -> tuple[Simulation, dict]:
         metadata = _unjson(json.loads(f.attrs["metadata"]))
         gas = _particles(f["gas"], GAS_FIELDS, path)
         dm = _particles(f["dm"], DM_FIELDS, path) if "dm" in f else None
+        tree_state = {k: np.array(v) for k, v in f["gravity_tree"].items()} if "gravity_tree" in f else {}
         history_group = f["history"]
         columns = {k: np.array(history_group[k]) for k in history_group}
     hydro = dict(config["hydro"])
@@ -119,6 +124,8 @@ def load_checkpoint(path) -> tuple[Simulation, dict]:
     gravity = TreeGravity(**config["gravity"]) if config["gravity"] is not None else None
     sim = Simulation(gas, HydroConfig(**hydro), time=state["time"], dm=dm, gravity=gravity,
                      timestep=TimeSettings(**config["timestep"]))
+    if gravity is not None and tree_state:
+        gravity.restore_tree_state(tree_state, gas, dm)
     sim.step_count = state["step_count"]
     sim.wakeups = state["wakeups"]
     sim.output_index = state["output_index"]
