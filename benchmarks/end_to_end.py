@@ -19,7 +19,7 @@ tree by tree).  Runs:
   accuracy: R200, M200, f_gas at z = 0.  ``--fast`` adds FAST (theory.md §7.5) runs.
 
 Phases are the exclusive wall time inside named functions, wrapped at run time (no
-timers in the code itself): tree (hydro octree + reorder), lists (leaf interaction
+timers in the code itself): tree (hydro octree build or refresh + reorder), lists (leaf interaction
 lists), smoothing (smoothing-length solver), density, force, predict (inactive
 particles' state), gravity build, gravity walk, step (kicks, drifts, bins, limiter,
 alpha), io (snapshots, checkpoints), python = the rest.
@@ -71,6 +71,7 @@ class PhaseClock:
 # (module, attribute, phase); attributes missing in a source tree are skipped
 _PATCHES = [
     ("disph.hydro.engine", "build_octree", "tree"),
+    ("disph.hydro.engine", "refresh_octree", "tree"),
     ("disph.particles", "ParticleSet.reorder", "tree"),
     ("disph.hydro.engine", "interaction_lists", "lists"),
     ("disph.hydro.engine", "HydroSolver._lists", "lists"),

@@ -31,7 +31,12 @@ def test_interaction_lists_contain_every_neighbour(dim, periodic):
                                        symmetric=True)
     _, r = brute_counts(x[:, :dim], h, 1.0 if periodic else None)
     reach = r < np.maximum(h[:, None], h[None, :])
-    for li in rng.choice(tree.leaves.size, 40, replace=False):
+    assert_lists_cover(tree, offsets, nodes, reach, rng.choice(tree.leaves.size, 40, replace=False))
+
+
+def assert_lists_cover(tree, offsets, nodes, reach, leaf_positions):
+    """Every j with reach[i, j] lies in the interaction list of i's leaf."""
+    for li in leaf_positions:
         leaf = tree.leaves[li]
         members = tree.order[tree.node_start[leaf]:tree.node_start[leaf] + tree.node_count[leaf]]
         candidates = set()
@@ -100,3 +105,69 @@ def test_smoothing_lengths_from_no_guess_take_one_pass_on_the_sod_ics():
     # never below the window; above it only where a lattice shell of equal distances straddles
     # the 128th neighbour (the solver then includes the whole shell)
     assert brute.min() >= 120
+
+
+@pytest.mark.parametrize("periodic", [True, False])
+def test_refreshed_tree_still_finds_every_neighbour(periodic):
+    """A kept tree whose boxes are refreshed after the particles moved is a valid (looser) tree:
+    the interaction lists still hold every pair r < max(H_i, H_j) (theory.md §1.3)."""
+    from disph.tree import refresh_octree
+
+    rng = np.random.default_rng(11)
+    n = 3000
+    x = 0.1 + 0.8 * rng.random((n, 3))
+    h = rng.uniform(0.04, 0.1, n)
+    tree = build_octree(x, 3, periodic, 1.0 if periodic else None, leaf_size=16)
+    spacing = n ** (-1.0 / 3.0)
+    x = x + rng.normal(0.0, 0.15 * spacing, x.shape)  # particles keep their nodes
+    assert refresh_octree(tree, x, margin=0.5, reach=h.max())
+    update_node_hmax(tree, h)
+    offsets, nodes = interaction_lists(tree, leaf_hmax(tree.order, tree.leaves, tree.node_start, tree.node_count, h),
+                                       symmetric=True)
+    _, r = brute_counts(x, h, 1.0 if periodic else None)
+    reach = r < np.maximum(h[:, None], h[None, :])
+    for leaf in tree.leaves:
+        members = tree.order[tree.node_start[leaf]:tree.node_start[leaf] + tree.node_count[leaf]]
+        assert (x[members] >= tree.node_bbox_min[leaf]).all() and (x[members] <= tree.node_bbox_max[leaf]).all()
+    assert_lists_cover(tree, offsets, nodes, reach, range(tree.leaves.size))
+
+
+def test_refresh_reports_a_degraded_tree():
+    """A particle that leaves its leaf's cell by more than the margin, or one that wraps around a
+    periodic box (its leaf would span the box), makes the refresh ask for a new tree."""
+    from disph.tree import refresh_octree
+
+    rng = np.random.default_rng(12)
+    x = rng.random((2000, 3))
+    tree = build_octree(x, 3, True, 1.0, leaf_size=16)
+    assert refresh_octree(tree, x, margin=0.5)
+    wrapped = x.copy()
+    i = int(np.argmin(x[:, 0]))
+    wrapped[i, 0] = (x[i, 0] - 2.0 * x[i, 0] - 1e-3) % 1.0  # crosses x = 0 to the far side
+    assert not refresh_octree(tree, wrapped, margin=0.5)
+    far = x.copy()
+    leaf = tree.leaves[0]
+    j = tree.order[tree.node_start[leaf]]
+    far[j] = tree.node_centre[leaf] + 2.5 * tree.node_half_size[leaf]  # 0.75 cell sides past the cell
+    assert not refresh_octree(tree, far, margin=0.5)
+    assert refresh_octree(tree, far, margin=1.0)
+
+
+def test_serial_lists_of_a_few_leaves_equal_the_parallel_ones():
+    """Below SERIAL_LIST_LEAVES masked leaves the lists come from one serial pass: the same lists."""
+    from disph.tree import SERIAL_LIST_LEAVES
+
+    rng = np.random.default_rng(13)
+    x = rng.random((4000, 3))
+    h = rng.uniform(0.03, 0.3, len(x))  # some supports reach most of the box: long lists
+    tree = build_octree(x, 3, False, leaf_size=8)
+    update_node_hmax(tree, h)
+    search = leaf_hmax(tree.order, tree.leaves, tree.node_start, tree.node_count, h)
+    few = np.zeros(tree.leaves.size, dtype=bool)
+    few[rng.choice(tree.leaves.size, SERIAL_LIST_LEAVES - 1, replace=False)] = True
+    offsets, nodes = interaction_lists(tree, search, symmetric=True, leaf_mask=few)
+    all_offsets, all_nodes = interaction_lists(tree, search, symmetric=True)
+    for li in range(tree.leaves.size):
+        expected = all_nodes[all_offsets[li]:all_offsets[li + 1]] if few[li] else []
+        assert np.array_equal(nodes[offsets[li]:offsets[li + 1]], expected)
+    assert offsets[-1] > 64 * (SERIAL_LIST_LEAVES - 1)  # the serial pass grew its first buffer

@@ -25,7 +25,7 @@ import numba as nb
 import numpy as np
 
 from .kernels import VOLUME_UNIT_SPHERE, kernel_dw, kernel_w
-from .tree import Octree, interaction_lists, leaf_hmax, leaves_with
+from .tree import SERIAL_LIST_LEAVES, Octree, interaction_lists, leaf_hmax, leaves_with
 
 COUNT = 0
 SMOOTHED = 1
@@ -115,6 +115,120 @@ def _insertion_select(values, k):
     return values[k]
 
 
+@nb.njit(inline="always", cache=True)
+def _candidate_distances(dim, periodic, box_size, x, i, li, offsets, nodes, node_start, node_count, order, rmax2, h2,
+                         dx, buf):
+    """Squared distances r_ij^2 < rmax2 of i's candidates into ``buf``; returns (their number, how many < h2)."""
+    m = 0
+    cnt = 0
+    for c in range(offsets[li], offsets[li + 1]):
+        node = nodes[c]
+        for kk in range(node_start[node], node_start[node] + node_count[node]):
+            r2 = pair_separation(dim, periodic, box_size, x, i, order[kk], dx)
+            if r2 < rmax2:
+                buf[m] = r2
+                m += 1
+                if r2 < h2:
+                    cnt += 1
+    return m, cnt
+
+
+@nb.njit(inline="always", cache=True)
+def _count_mode_h(h, cnt, buf, m, rmax, target, tolerance):
+    """theory.md §1.4: keep H inside the window, else jump to the exact count.  ``buf[:m]`` holds
+    squared distances.  Returns (H, count), or (-1, 0) when the candidates within ``rmax`` do not suffice."""
+    if cnt >= target - tolerance and cnt <= target + tolerance and h <= rmax:
+        return h, cnt
+    ntarget = int(target + 0.5)
+    if m <= ntarget:
+        return -1.0, 0
+    vals = buf[:m].copy()
+    r_in = math.sqrt(_insertion_select(vals, ntarget - 1))
+    r_out = math.sqrt(_insertion_select(vals, ntarget))
+    if r_out > r_in:
+        h = 0.5 * (r_in + r_out)
+    else:
+        h = r_in * (1.0 + 1e-10) + 1e-300  # degenerate distances: include the tie
+    if h >= rmax:
+        return -1.0, 0
+    cnt = 0
+    h2 = h * h
+    for a in range(m):
+        if buf[a] < h2:
+            cnt += 1
+    return h, cnt
+
+
+@nb.njit(inline="always", cache=True)
+def _smoothed_mode_h(kernel_id, dim, h, buf, m, rmax, target, tolerance, volume_unit, max_iterations):
+    """theory.md §1.5: Newton–Raphson on F(H) = N_sph(H) - target in ln H, with a bracket.  ``buf[:m]``
+    holds squared distances (overwritten by distances).  Returns (H, count); H < 0 when the candidates
+    within ``rmax`` do not reach the target."""
+    for a in range(m):
+        buf[a] = math.sqrt(buf[a])
+    nsph_max, _d, cnt = _nsph(kernel_id, dim, buf, m, rmax, volume_unit)
+    if nsph_max - target < -tolerance:
+        return -1.0, cnt
+    lo = 0.0
+    hi = rmax
+    if h > rmax:
+        h = rmax
+    for _ in range(max_iterations):
+        nsph, dfdlnh, cnt = _nsph(kernel_id, dim, buf, m, h, volume_unit)
+        f = nsph - target
+        if abs(f) <= tolerance or (hi - lo) < 1e-12 * h:
+            break
+        if f < 0.0:
+            lo = h
+        else:
+            hi = h
+        hnew = h * math.exp(-f / dfdlnh) if dfdlnh > 0.0 else 2.0 * h
+        if not (lo < hnew < hi):
+            hnew = 0.5 * (lo + hi) if lo > 0.0 else 0.5 * h
+        h = hnew
+    return h, cnt
+
+
+@nb.njit(inline="always", cache=True)
+def _solve_leaf(li, mode, kernel_id, dim, periodic, box_size, x, smoothing_length, pending, leaves, node_start,
+                node_count, order, offsets, nodes, search_radius, target, tolerance, volume_unit, max_iterations,
+                neighbour_count, needs_more):
+    """The pending particles of leaf position ``li``: H from the candidates of the leaf's list."""
+    leaf = leaves[li]
+    any_pending = False
+    for k in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
+        if pending[order[k]]:
+            any_pending = True
+            break
+    if not any_pending:
+        return
+    total = 0
+    for c in range(offsets[li], offsets[li + 1]):
+        total += node_count[nodes[c]]
+    buf = np.empty(total)
+    dx = np.zeros(3)
+    rmax = search_radius[li]
+    for k in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
+        i = order[k]
+        if not pending[i]:
+            continue
+        h = smoothing_length[i]
+        m, cnt = _candidate_distances(dim, periodic, box_size, x, i, li, offsets, nodes, node_start, node_count,
+                                      order, rmax * rmax, h * h, dx, buf)
+        if mode == 0:
+            h, cnt = _count_mode_h(h, cnt, buf, m, rmax, target, tolerance)
+        else:
+            h, cnt = _smoothed_mode_h(kernel_id, dim, h, buf, m, rmax, target, tolerance, volume_unit,
+                                      max_iterations)
+            if h < 0.0:
+                smoothing_length[i] = rmax
+        needs_more[i] = h < 0.0
+        if h >= 0.0:
+            smoothing_length[i] = h
+            neighbour_count[i] = cnt
+            pending[i] = False
+
+
 @nb.njit(cache=True, parallel=True)
 def _solve_pass(
     mode, kernel_id, dim, periodic, box_size, x, smoothing_length, pending, leaves, node_start, node_count, order,
@@ -122,99 +236,22 @@ def _solve_pass(
 ):
     """One pass over leaves holding pending particles.  Sets ``needs_more[i]`` when the
     candidate set within the leaf's search radius was too small for particle i."""
-    nleaves = leaves.size
-    for li in nb.prange(nleaves):
-        leaf = leaves[li]
-        any_pending = False
-        for k in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
-            if pending[order[k]]:
-                any_pending = True
-                break
-        if not any_pending:
-            continue
-        total = 0
-        for c in range(offsets[li], offsets[li + 1]):
-            total += node_count[nodes[c]]
-        buf = np.empty(total)
-        dx = np.zeros(3)
-        rmax = search_radius[li]
-        rmax2 = rmax * rmax
-        for k in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
-            i = order[k]
-            if not pending[i]:
-                continue
-            h = smoothing_length[i]
-            h2 = h * h
-            m = 0
-            cnt = 0
-            for c in range(offsets[li], offsets[li + 1]):
-                node = nodes[c]
-                for kk in range(node_start[node], node_start[node] + node_count[node]):
-                    j = order[kk]
-                    r2 = pair_separation(dim, periodic, box_size, x, i, j, dx)
-                    if r2 < rmax2:
-                        buf[m] = r2
-                        m += 1
-                        if r2 < h2:
-                            cnt += 1
-            needs_more[i] = False
-            if mode == 0:
-                # theory.md §1.4: keep H inside the window, else jump to the exact count.
-                if cnt >= target - tolerance and cnt <= target + tolerance and h <= rmax:
-                    neighbour_count[i] = cnt
-                    pending[i] = False
-                    continue
-                ntarget = int(target + 0.5)
-                if m <= ntarget:
-                    needs_more[i] = True
-                    continue
-                vals = buf[:m].copy()
-                r_in = math.sqrt(_insertion_select(vals, ntarget - 1))
-                r_out = math.sqrt(_insertion_select(vals, ntarget))
-                if r_out > r_in:
-                    h = 0.5 * (r_in + r_out)
-                else:
-                    h = r_in * (1.0 + 1e-10) + 1e-300  # degenerate distances: include the tie
-                if h >= rmax:
-                    needs_more[i] = True
-                    continue
-                cnt = 0
-                h2 = h * h
-                for a in range(m):
-                    if buf[a] < h2:
-                        cnt += 1
-                smoothing_length[i] = h
-                neighbour_count[i] = cnt
-                pending[i] = False
-            else:
-                # theory.md §1.5: Newton–Raphson on F(H) = N_sph(H) - target in ln H, with a bracket.
-                for a in range(m):
-                    buf[a] = math.sqrt(buf[a])
-                nsph_max, _d, cnt = _nsph(kernel_id, dim, buf, m, rmax, volume_unit)
-                if nsph_max - target < -tolerance:
-                    smoothing_length[i] = rmax
-                    needs_more[i] = True
-                    continue
-                lo = 0.0
-                hi = rmax
-                if h > rmax:
-                    h = rmax
-                for _ in range(max_iterations):
-                    nsph, dfdlnh, cnt = _nsph(kernel_id, dim, buf, m, h, volume_unit)
-                    f = nsph - target
-                    if abs(f) <= tolerance or (hi - lo) < 1e-12 * h:
-                        break
-                    if f < 0.0:
-                        lo = h
-                    else:
-                        hi = h
-                    hnew = h * math.exp(-f / dfdlnh) if dfdlnh > 0.0 else 2.0 * h
-                    if not (lo < hnew < hi):
-                        hnew = 0.5 * (lo + hi) if lo > 0.0 else 0.5 * h
-                    h = hnew
-                smoothing_length[i] = h
-                neighbour_count[i] = cnt
-                pending[i] = False
+    for li in nb.prange(leaves.size):
+        _solve_leaf(li, mode, kernel_id, dim, periodic, box_size, x, smoothing_length, pending, leaves, node_start,
+                    node_count, order, offsets, nodes, search_radius, target, tolerance, volume_unit, max_iterations,
+                    neighbour_count, needs_more)
+
+
+@nb.njit(cache=True)
+def _solve_pass_serial(
+    mode, kernel_id, dim, periodic, box_size, x, smoothing_length, pending, leaves, node_start, node_count, order,
+    offsets, nodes, search_radius, target, tolerance, volume_unit, max_iterations, neighbour_count, needs_more,
+):
+    """:func:`_solve_pass` on one thread, for passes over a few leaves (cheaper than a parallel region)."""
+    for li in range(leaves.size):
+        _solve_leaf(li, mode, kernel_id, dim, periodic, box_size, x, smoothing_length, pending, leaves, node_start,
+                    node_count, order, offsets, nodes, search_radius, target, tolerance, volume_unit, max_iterations,
+                    neighbour_count, needs_more)
 
 
 @nb.njit(inline="always", cache=True)
@@ -277,7 +314,8 @@ def solve_smoothing_lengths(
             search = np.minimum(search, half_box)
         mask = leaves_with(tree.order, tree.leaves, tree.node_start, tree.node_count, pending)
         offsets, nodes = interaction_lists(tree, search, symmetric=False, leaf_mask=mask)
-        _solve_pass(
+        solve = _solve_pass_serial if np.count_nonzero(mask) < SERIAL_LIST_LEAVES else _solve_pass
+        solve(
             mode, kid, dim, tree.periodic, tree.box_size, positions, smoothing_length, pending, tree.leaves,
             tree.node_start, tree.node_count, tree.order, offsets, nodes, search, float(settings.target),
             float(tolerance), volume_unit, settings.max_iterations, counts, needs_more,

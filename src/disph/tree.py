@@ -28,8 +28,8 @@ import numpy as np
 
 
 class Octree(NamedTuple):
-    """Flat-array octree.  All arrays are read-only once built (except ``node_hmax``,
-    which :func:`update_node_hmax` refreshes)."""
+    """Flat-array octree.  All arrays are read-only once built, except ``node_hmax``, which
+    :func:`update_node_hmax` refreshes, and the boxes, which :func:`refresh_octree` refreshes."""
 
     dim: int
     periodic: bool
@@ -154,24 +154,35 @@ def _build_nodes(sorted_keys, dim, bits, leaf_size, origin, side, capacity):
     return num_nodes, start, count, first_child, num_children, level, centre, half
 
 
+@nb.njit(inline="always", cache=True)
+def _leaf_bbox(positions, order, dim, node, start, count, bbox_min, bbox_max):
+    for d in range(3):
+        bbox_min[node, d] = 0.0
+        bbox_max[node, d] = 0.0
+    for d in range(dim):
+        lo = np.inf
+        hi = -np.inf
+        for k in range(start[node], start[node] + count[node]):
+            x = positions[order[k], d]
+            if x < lo:
+                lo = x
+            if x > hi:
+                hi = x
+        bbox_min[node, d] = lo
+        bbox_max[node, d] = hi
+
+
 @nb.njit(cache=True, parallel=True)
 def _leaf_bboxes(positions, order, dim, leaves, start, count, bbox_min, bbox_max):
     for li in nb.prange(leaves.size):
-        node = leaves[li]
-        for d in range(3):
-            bbox_min[node, d] = 0.0
-            bbox_max[node, d] = 0.0
-        for d in range(dim):
-            lo = np.inf
-            hi = -np.inf
-            for k in range(start[node], start[node] + count[node]):
-                x = positions[order[k], d]
-                if x < lo:
-                    lo = x
-                if x > hi:
-                    hi = x
-            bbox_min[node, d] = lo
-            bbox_max[node, d] = hi
+        _leaf_bbox(positions, order, dim, leaves[li], start, count, bbox_min, bbox_max)
+
+
+@nb.njit(cache=True)
+def _leaf_bboxes_serial(positions, order, dim, leaves, start, count, bbox_min, bbox_max):
+    # memory-bound and a few microseconds per thousand particles: cheaper than a parallel region
+    for li in range(leaves.size):
+        _leaf_bbox(positions, order, dim, leaves[li], start, count, bbox_min, bbox_max)
 
 
 @nb.njit(cache=True)
@@ -271,6 +282,77 @@ def build_octree(
     )
 
 
+@nb.njit(cache=True)
+def _leaves_inside_cells(dim, periodic, box_size, leaves, centre, half, bbox_min, bbox_max, margin, reach):
+    """True if every leaf box lies inside its cell widened by ``margin`` cell sides on each side and,
+    in a periodic box, spans less than half the box less ``reach`` (see :func:`refresh_octree`)."""
+    for li in range(leaves.size):
+        node = leaves[li]
+        bound = (1.0 + 2.0 * margin) * half[node]
+        for d in range(dim):
+            if bbox_min[node, d] < centre[node, d] - bound or bbox_max[node, d] > centre[node, d] + bound:
+                return False
+            if periodic and 0.5 * (bbox_max[node, d] - bbox_min[node, d]) + reach >= 0.5 * box_size[d]:
+                return False
+    return True
+
+
+def refresh_octree(tree: Octree, positions: np.ndarray, margin: float, reach: float = 0.0) -> bool:
+    """Recompute the bounding boxes of ``tree`` at ``positions`` in place (the particles keep their
+    nodes); return False, leaving the boxes unusable, when the tree has degraded and must be rebuilt.
+
+    The refreshed tree is a valid tree for every search here however far particles moved: each
+    node's box holds its particles' current positions, only looser than a new tree's.  It counts as
+    degraded when a leaf box leaves its cell widened by ``margin`` cell sides on each side (the
+    candidate sets grow with the boxes), or, in a periodic box, when half a leaf box plus ``reach``
+    (the largest support that pairs may have) reaches half the box: a particle that wrapped around
+    the box stretches its leaf across it, and the loops' nearest-image separations relative to the
+    leaf centre need |x_i - centre| + r_ij < L/2.
+    """
+    positions = np.ascontiguousarray(positions, dtype=np.float64)
+    if positions.shape != (tree.num_particles, 3):
+        raise ValueError(f"positions must have shape ({tree.num_particles}, 3), got {positions.shape}")
+    _leaf_bboxes_serial(positions, tree.order, tree.dim, tree.leaves, tree.node_start, tree.node_count,
+                        tree.node_bbox_min, tree.node_bbox_max)
+    if not _leaves_inside_cells(tree.dim, tree.periodic, tree.box_size, tree.leaves, tree.node_centre,
+                                tree.node_half_size, tree.node_bbox_min, tree.node_bbox_max, float(margin),
+                                float(reach)):
+        return False
+    _merge_up_bboxes(tree.dim, tree.node_first_child, tree.node_num_children, tree.node_bbox_min, tree.node_bbox_max)
+    return True
+
+
+_STRUCTURE_FIELDS = ("node_start", "node_count", "node_first_child", "node_num_children", "node_level", "node_centre",
+                     "node_half_size", "leaves")
+
+
+def octree_structure(tree: Octree) -> dict[str, np.ndarray]:
+    """The arrays that define which particles each node holds (not the boxes or ``node_hmax``,
+    which :func:`refresh_octree` and :func:`update_node_hmax` recompute): enough to store a tree
+    of identity order and rebuild it with :func:`octree_from_structure`."""
+    return {name: getattr(tree, name) for name in _STRUCTURE_FIELDS}
+
+
+def octree_from_structure(dim: int, periodic: bool, box_size, structure: dict) -> Octree:
+    """A tree of identity order from :func:`octree_structure`; its boxes are zero until
+    :func:`refresh_octree`."""
+    missing = sorted(set(_STRUCTURE_FIELDS) - set(structure))
+    if missing:
+        raise ValueError(f"tree structure lacks {missing}")
+    arrays = {name: np.ascontiguousarray(structure[name]) for name in _STRUCTURE_FIELDS}
+    num_nodes = arrays["node_start"].size
+    if arrays["node_centre"].shape != (num_nodes, 3) or any(
+            arrays[name].shape != (num_nodes,) for name in _STRUCTURE_FIELDS if name not in ("node_centre", "leaves")):
+        raise ValueError(f"tree structure arrays disagree on the number of nodes ({num_nodes})")
+    lengths = np.zeros(3)
+    if periodic:
+        lengths[:dim] = np.broadcast_to(np.asarray(box_size, dtype=np.float64), (dim,))
+    root_count = int(arrays["node_count"][0]) if num_nodes else 0
+    return Octree(dim=dim, periodic=bool(periodic), box_size=lengths, order=np.arange(root_count, dtype=np.int64),
+                  node_bbox_min=np.zeros((num_nodes, 3)), node_bbox_max=np.zeros((num_nodes, 3)),
+                  node_hmax=np.zeros(num_nodes), **arrays)
+
+
 def identity_order(tree: Octree) -> Octree:
     """The same tree for particle arrays already reordered with ``array[tree.order]``."""
     return tree._replace(order=np.arange(tree.num_particles, dtype=np.int64))
@@ -326,6 +408,38 @@ def box_distance2(dim, periodic, box_size, amin, amax, bmin, bmax):
     return d2
 
 
+@nb.njit(inline="always", cache=True)
+def _walk_leaf(dim, periodic, box_size, leaf, radius_leaf, first_child, num_children, bbox_min, bbox_max, node_hmax,
+               symmetric, stack, out, write):
+    """Depth-first walk for one leaf: the leaves closer than the search radius to its box.  Writes
+    them to ``out[write:]`` unless ``out`` is empty (a counting pass); returns their number, or -1
+    when ``out`` has no room left."""
+    top = 1
+    stack[0] = 0
+    found = 0
+    store = out.size > 0
+    while top > 0:
+        top -= 1
+        node = stack[top]
+        radius = radius_leaf
+        if symmetric and node_hmax[node] > radius:
+            radius = node_hmax[node]
+        d2 = box_distance2(dim, periodic, box_size, bbox_min[leaf], bbox_max[leaf], bbox_min[node], bbox_max[node])
+        if d2 >= radius * radius:
+            continue
+        if first_child[node] < 0:
+            if store:
+                if write + found >= out.size:
+                    return -1  # out of room (serial pass): the caller grows ``out`` and walks again
+                out[write + found] = node
+            found += 1
+        else:
+            for c in range(first_child[node], first_child[node] + num_children[node]):
+                stack[top] = c
+                top += 1
+    return found
+
+
 @nb.njit(cache=True, parallel=True)
 def _interaction_lists(
     dim, periodic, box_size, leaves, first_child, num_children, bbox_min, bbox_max, node_hmax,
@@ -336,31 +450,41 @@ def _interaction_lists(
     for li in nb.prange(nleaves):
         if not leaf_mask[li]:
             continue
-        leaf = leaves[li]
         stack = np.empty(4096, dtype=np.int64)
-        top = 1
-        stack[0] = 0
-        found = 0
         write = offsets[li] if not counts_only else 0
-        while top > 0:
-            top -= 1
-            node = stack[top]
-            radius = search_radius[li]
-            if symmetric and node_hmax[node] > radius:
-                radius = node_hmax[node]
-            d2 = box_distance2(dim, periodic, box_size, bbox_min[leaf], bbox_max[leaf], bbox_min[node], bbox_max[node])
-            if d2 >= radius * radius:
-                continue
-            if first_child[node] < 0:
-                if not counts_only:
-                    out[write + found] = node
-                found += 1
-            else:
-                for c in range(first_child[node], first_child[node] + num_children[node]):
-                    stack[top] = c
-                    top += 1
-        counts[li] = found
+        target = out if not counts_only else out[:0]
+        counts[li] = _walk_leaf(dim, periodic, box_size, leaves[li], search_radius[li], first_child, num_children,
+                                bbox_min, bbox_max, node_hmax, symmetric, stack, target, write)
     return counts
+
+
+@nb.njit(cache=True)
+def _interaction_lists_serial(
+    dim, periodic, box_size, leaves, first_child, num_children, bbox_min, bbox_max, node_hmax,
+    search_radius, symmetric, leaf_mask, offsets, capacity,
+):
+    """One pass, one thread: for a few masked leaves, where a parallel region costs more than the walks."""
+    out = np.empty(max(capacity, 16), dtype=np.int64)
+    stack = np.empty(4096, dtype=np.int64)
+    offsets[0] = 0
+    for li in range(leaves.size):
+        found = 0
+        if leaf_mask[li]:
+            found = _walk_leaf(dim, periodic, box_size, leaves[li], search_radius[li], first_child, num_children,
+                               bbox_min, bbox_max, node_hmax, symmetric, stack, out, offsets[li])
+            while found < 0:
+                grown = np.empty(2 * out.size, dtype=np.int64)
+                grown[: out.size] = out
+                out = grown
+                found = _walk_leaf(dim, periodic, box_size, leaves[li], search_radius[li], first_child,
+                                   num_children, bbox_min, bbox_max, node_hmax, symmetric, stack, out, offsets[li])
+        offsets[li + 1] = offsets[li] + found
+    return out[: offsets[leaves.size]].copy()
+
+
+SERIAL_LIST_LEAVES = 32
+"""Masks of fewer leaves get their interaction lists from one serial pass (block steps with few
+active particles); more leaves use the two-pass parallel walk (count, then fill)."""
 
 
 def interaction_lists(tree: Octree, search_radius: np.ndarray, symmetric: bool, leaf_mask: np.ndarray | None = None):
@@ -377,14 +501,18 @@ def interaction_lists(tree: Octree, search_radius: np.ndarray, symmetric: bool, 
     search_radius = np.ascontiguousarray(search_radius, dtype=np.float64)
     if leaf_mask is None:
         leaf_mask = np.ones(tree.leaves.size, dtype=np.bool_)
+    leaf_mask = np.ascontiguousarray(leaf_mask, dtype=np.bool_)
     args = (
         tree.dim, tree.periodic, tree.box_size, tree.leaves, tree.node_first_child, tree.node_num_children,
-        tree.node_bbox_min, tree.node_bbox_max, tree.node_hmax, search_radius, symmetric,
-        np.ascontiguousarray(leaf_mask, dtype=np.bool_),
+        tree.node_bbox_min, tree.node_bbox_max, tree.node_hmax, search_radius, symmetric, leaf_mask,
     )
-    dummy = np.zeros(1, dtype=np.int64)
-    counts = _interaction_lists(*args, True, np.zeros(tree.leaves.size + 1, dtype=np.int64), dummy)
     offsets = np.zeros(tree.leaves.size + 1, dtype=np.int64)
+    masked = int(np.count_nonzero(leaf_mask))
+    if masked < SERIAL_LIST_LEAVES:
+        nodes = _interaction_lists_serial(*args, offsets, 64 * masked)
+        return offsets, nodes
+    dummy = np.zeros(1, dtype=np.int64)
+    counts = _interaction_lists(*args, True, offsets, dummy)
     np.cumsum(counts, out=offsets[1:])
     nodes = np.empty(offsets[-1], dtype=np.int64)
     _interaction_lists(*args, False, offsets, nodes)

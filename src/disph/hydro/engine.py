@@ -36,11 +36,15 @@ from ..neighbours import (
 )
 from ..particles import ParticleSet, check_finite
 from ..tree import (
+    SERIAL_LIST_LEAVES,
     build_octree,
     identity_order,
     interaction_lists,
     leaf_hmax,
     leaves_with,
+    octree_from_structure,
+    octree_structure,
+    refresh_octree,
     update_node_hmax,
 )
 from . import schemes
@@ -49,6 +53,10 @@ from .eos import sound_speed
 from .viscosity import ViscosityParams, balsara_factor, viscosity_pair
 
 _LOOP_CACHE: dict = {}
+
+TREE_MARGIN = 0.5
+"""How far (in cell sides, on each side) a leaf box of a kept tree may grow past its cell before
+:meth:`HydroSolver.compute` builds a new tree (see :func:`disph.tree.refresh_octree`; BENCHMARKS.md)."""
 
 
 @nb.njit(cache=True, parallel=True)
@@ -349,7 +357,12 @@ class HydroSolver:
     Inactive neighbours contribute with their stored state.
 
     The particle set is **reordered** into the tree's Morton order (all fields
-    together) each time :meth:`compute` runs.
+    together) whenever :meth:`compute` builds a tree: at every call with all particles
+    active, and otherwise when the kept tree has degraded (a leaf box grew more than
+    ``TREE_MARGIN`` cell sides past its cell, see :func:`disph.tree.refresh_octree`).
+    In between, the tree of the last build is kept for the same particle set and only its
+    boxes are refreshed at the current positions; :meth:`tree_state` holds what a
+    checkpoint needs to continue bit for bit.
     """
 
     def __init__(self, config: HydroConfig):
@@ -357,6 +370,8 @@ class HydroSolver:
         self._sid = schemes.scheme_id(config.scheme)
         self._kid = kernel_id(config.kernel)
         self._box = np.asarray(config.box_size, dtype=np.float64)
+        self._tree = None  # the kept tree (identity order) and the particle set it was built for
+        self._tree_owner = None
         self._density_loop, self._force_loop = _loops(
             self._sid, self._kid, config.dim, config.periodic, config.viscosity.balsara and config.dim > 1,
             config.conductivity.enabled,
@@ -434,13 +449,44 @@ class HydroSolver:
         """Rebuild the tree and interaction lists of a :meth:`compute` over every particle at the
         current positions and supports, computing nothing else: a run restored from a checkpoint
         at a synchronised time calls :meth:`limited_bins` before its first compute."""
-        cfg = self.config
-        tree = build_octree(gas.positions, cfg.dim, cfg.periodic, self._box[: cfg.dim], cfg.leaf_size)
-        gas.reorder(tree.order)
-        tree = identity_order(tree)
         active = np.ones(len(gas), dtype=np.bool_)
+        tree, active = self._tree_for(gas, active)
         offsets, nodes = self._lists(tree, gas.smoothing_length, active)
         self._last_lists = (tree, offsets, nodes, active)
+
+    def tree_state(self) -> dict[str, np.ndarray] | None:
+        """The kept tree's structure (:func:`disph.tree.octree_structure`), None if there is none:
+        with the particle arrays in their current order it is all :meth:`restore_tree_state` needs."""
+        return None if self._tree is None else octree_structure(self._tree)
+
+    def restore_tree_state(self, gas: ParticleSet, state: dict[str, np.ndarray]) -> None:
+        """Keep the tree of :meth:`tree_state` for ``gas`` (its arrays in the order they had then)."""
+        cfg = self.config
+        tree = octree_from_structure(cfg.dim, cfg.periodic, self._box[: cfg.dim], state)
+        if tree.num_particles != len(gas):
+            raise ValueError(f"stored hydro tree holds {tree.num_particles} particles, the gas {len(gas)}")
+        self._tree, self._tree_owner = tree, gas
+
+    def _tree_for(self, gas: ParticleSet, active: np.ndarray | None):
+        """The tree of this compute (identity order) and ``active`` in its order.
+
+        All particles active, a new particle set, or a kept tree that degraded: a new tree, the gas
+        reordered along it.  Otherwise the kept tree with its boxes refreshed at the current positions.
+        """
+        cfg = self.config
+        tree = self._tree
+        if active is not None and tree is not None and self._tree_owner is gas and tree.num_particles == len(gas) \
+                and not active.all():
+            reach = float(gas.smoothing_length.max()) if cfg.periodic else 0.0
+            if refresh_octree(tree, gas.positions, TREE_MARGIN, reach):
+                return tree, np.ascontiguousarray(active, dtype=np.bool_)
+        tree = build_octree(gas.positions, cfg.dim, cfg.periodic, self._box[: cfg.dim], cfg.leaf_size)
+        gas.reorder(tree.order)
+        if active is not None:
+            active = np.ascontiguousarray(np.asarray(active, dtype=np.bool_)[tree.order])
+        tree = identity_order(tree)
+        self._tree, self._tree_owner = tree, gas
+        return tree, active
 
     def compute(self, gas: ParticleSet, active: np.ndarray | None = None, validate: bool = True,
                 time: float | None = None) -> None:
@@ -451,11 +497,7 @@ class HydroSolver:
         cfg = self.config
         if validate:
             self.validate(gas)
-        tree = build_octree(gas.positions, cfg.dim, cfg.periodic, self._box[: cfg.dim], cfg.leaf_size)
-        gas.reorder(tree.order)
-        if active is not None:
-            active = np.ascontiguousarray(np.asarray(active, dtype=np.bool_)[tree.order])
-        tree = identity_order(tree)
+        tree, active = self._tree_for(gas, None if active is None else np.asarray(active, dtype=np.bool_))
         if active is None:
             active = np.ones(len(gas), dtype=np.bool_)
         h = gas.smoothing_length
@@ -543,43 +585,59 @@ def _wake_candidates(leaves, offsets, nodes, node_start, node_count, active, tim
     return flag
 
 
+@nb.njit(inline="always", cache=True)
+def _limit_leaf(li, dim, periodic, flag, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max, x, h,
+                box_size, time_bin, leaf_min_bin, limit, out):
+    leaf = leaves[li]
+    # Skip leaves that no candidate leaf can limit (the common case).
+    reach = _NO_BIN
+    for c in range(offsets[li], offsets[li + 1]):
+        reach = min(reach, leaf_min_bin[nodes[c]])
+    needed = False
+    for i in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
+        if flag[i] and time_bin[i] > reach + limit:
+            needed = True
+    if not needed:
+        return
+    m, centre, rel_x, rel_y, rel_z, index = leaf_candidates(
+        dim, periodic, box_size, x, h, flag, leaf, li, offsets, nodes, node_start, node_count, bbox_min,
+        bbox_max, True)
+    if m < 0:
+        return
+    r2_buf = np.empty(m)
+    h2_buf = np.empty(m)
+    bin_buf = np.empty(m, dtype=np.int64)
+    for k in range(m):
+        h2_buf[k] = h[index[k]] * h[index[k]]
+        bin_buf[k] = time_bin[index[k]]
+    for i in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
+        if not flag[i] or time_bin[i] <= reach + limit:
+            continue
+        best = time_bin[i]
+        h2_i = h[i] * h[i]
+        fill_distances(dim, x[i, 0] - centre[0], x[i, 1] - centre[1], x[i, 2] - centre[2], rel_x, rel_y, rel_z,
+                       m, r2_buf)
+        for k in range(m):  # branch-free minimum over the pairs r < max(H_i, H_j)
+            candidate = bin_buf[k] if r2_buf[k] < max(h2_i, h2_buf[k]) else best
+            best = min(best, candidate)
+        out[i] = min(time_bin[i], best + limit)
+
+
 @nb.njit(cache=True, parallel=True)
 def _limited_bins_loop(dim, periodic, flag, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max,
                        x, h, box_size, time_bin, leaf_min_bin, limit, out):
     for li in nb.prange(leaves.size):
-        leaf = leaves[li]
-        # Skip leaves that no candidate leaf can limit (the common case).
-        reach = _NO_BIN
-        for c in range(offsets[li], offsets[li + 1]):
-            reach = min(reach, leaf_min_bin[nodes[c]])
-        needed = False
-        for i in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
-            if flag[i] and time_bin[i] > reach + limit:
-                needed = True
-        if not needed:
-            continue
-        m, centre, rel_x, rel_y, rel_z, index = leaf_candidates(
-            dim, periodic, box_size, x, h, flag, leaf, li, offsets, nodes, node_start, node_count, bbox_min,
-            bbox_max, True)
-        if m < 0:
-            continue
-        r2_buf = np.empty(m)
-        h2_buf = np.empty(m)
-        bin_buf = np.empty(m, dtype=np.int64)
-        for k in range(m):
-            h2_buf[k] = h[index[k]] * h[index[k]]
-            bin_buf[k] = time_bin[index[k]]
-        for i in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
-            if not flag[i] or time_bin[i] <= reach + limit:
-                continue
-            best = time_bin[i]
-            h2_i = h[i] * h[i]
-            fill_distances(dim, x[i, 0] - centre[0], x[i, 1] - centre[1], x[i, 2] - centre[2], rel_x, rel_y, rel_z,
-                           m, r2_buf)
-            for k in range(m):  # branch-free minimum over the pairs r < max(H_i, H_j)
-                candidate = bin_buf[k] if r2_buf[k] < max(h2_i, h2_buf[k]) else best
-                best = min(best, candidate)
-            out[i] = min(time_bin[i], best + limit)
+        _limit_leaf(li, dim, periodic, flag, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max, x,
+                    h, box_size, time_bin, leaf_min_bin, limit, out)
+
+
+@nb.njit(cache=True)
+def _limited_bins_loop_serial(dim, periodic, flag, leaves, offsets, nodes, node_start, node_count, bbox_min,
+                              bbox_max, x, h, box_size, time_bin, leaf_min_bin, limit, out):
+    """:func:`_limited_bins_loop` on one thread, for a few flagged leaves."""
+    for li in range(leaves.size):
+        _limit_leaf(li, dim, periodic, flag, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max, x,
+                    h, box_size, time_bin, leaf_min_bin, limit, out)
 
 
 def _limited_bins(solver: HydroSolver, gas: ParticleSet, time_bin: np.ndarray, limit: int,
@@ -588,15 +646,16 @@ def _limited_bins(solver: HydroSolver, gas: ParticleSet, time_bin: np.ndarray, l
     tree, offsets, nodes, last_active = solver._last_lists
     h = gas.smoothing_length
     flags = np.ones(len(gas), dtype=np.bool_) if flag is None else np.ascontiguousarray(flag, dtype=np.bool_)
+    mask = leaves_with(tree.order, tree.leaves, tree.node_start, tree.node_count, flags)
     if (flags & ~last_active).any():  # lists of the last compute do not cover every flagged leaf
         search = leaf_hmax(tree.order, tree.leaves, tree.node_start, tree.node_count, h)
-        mask = leaves_with(tree.order, tree.leaves, tree.node_start, tree.node_count, flags)
         offsets, nodes = interaction_lists(tree, search, symmetric=True, leaf_mask=mask)
     bins = np.ascontiguousarray(time_bin, dtype=np.int64)
     out = bins.copy()
     leaf_min = _leaf_min_bins(tree.leaves, tree.node_start, tree.node_count, bins,
                               np.ones(bins.size, dtype=np.bool_), tree.node_start.size)
-    _limited_bins_loop(cfg.dim, cfg.periodic, flags, tree.leaves, offsets, nodes, tree.node_start,
+    loop = _limited_bins_loop_serial if np.count_nonzero(mask) < SERIAL_LIST_LEAVES else _limited_bins_loop
+    loop(cfg.dim, cfg.periodic, flags, tree.leaves, offsets, nodes, tree.node_start,
                        tree.node_count, tree.node_bbox_min, tree.node_bbox_max, gas.positions, h,
                        solver._box, bins, leaf_min, limit, out)
     return out

@@ -78,6 +78,11 @@ def save_checkpoint(path, sim: Simulation, metadata: dict | None = None) -> Path
                 group = f.create_group(name)
                 for field, array in species.arrays.items():
                     group.create_dataset(field, data=array)
+            tree = sim.solver.tree_state()
+            if tree is not None:  # the kept hydro tree: the run continues on it as the saved one would
+                group = f.create_group("hydro_tree")
+                for field, array in tree.items():
+                    group.create_dataset(field, data=array)
             history = f.create_group("history")
             for field in dataclasses.fields(StepRecord):
                 history.create_dataset(field.name, data=np.array([getattr(r, field.name) for r in sim.history]))
@@ -109,6 +114,7 @@ def load_checkpoint(path) -> tuple[Simulation, dict]:
         metadata = _unjson(json.loads(f.attrs["metadata"]))
         gas = _particles(f["gas"], GAS_FIELDS, path)
         dm = _particles(f["dm"], DM_FIELDS, path) if "dm" in f else None
+        tree = {k: np.array(v) for k, v in f["hydro_tree"].items()} if "hydro_tree" in f else None
         history_group = f["history"]
         columns = {k: np.array(history_group[k]) for k in history_group}
     hydro = dict(config["hydro"])
@@ -124,6 +130,8 @@ def load_checkpoint(path) -> tuple[Simulation, dict]:
     sim.output_index = state["output_index"]
     sim.segment = state["segment"]
     sim._initialised = state["initialised"]
+    if tree is not None:
+        sim.solver.restore_tree_state(sim.gas, tree)
     if sim._initialised and sim.segment is None:
         # saved between segments: the next segment starts with the limiter, which reuses the
         # neighbour lists of the last (all-particle) force computation
