@@ -129,3 +129,27 @@ def test_too_few_particles_and_unknown_scheme():
         compute(random_gas(100, 3, np.random.default_rng(1)), "ssph", 3)
     with pytest.raises(ValueError, match="unknown hydro scheme 'gadget'"):
         HydroConfig(scheme="gadget")
+
+
+@pytest.mark.parametrize("scheme", SCHEME_NAMES)
+def test_block_step_on_the_kept_tree_equals_a_new_tree(scheme):
+    """A compute with some particles active keeps the last tree (boxes refreshed after the particles
+    moved, no reorder); it finds the same neighbours as a new tree, so the results agree to round-off."""
+    rng = np.random.default_rng(21)
+    config = HydroConfig(scheme=scheme, dim=3, periodic=True, box_size=1.0)
+    gas = random_gas(1500, 3, rng)
+    solver = HydroSolver(config)
+    solver.compute(gas)
+    # moved by ~0.2 spacings, none across the periodic boundary (a wrapped particle forces a new tree)
+    gas.positions[:] = np.clip(gas.positions + rng.normal(0.0, 0.02, gas.positions.shape), 0.0, 1.0 - 1e-9)
+    active = rng.random(len(gas)) < 0.3
+    fresh = gas.copy()
+    ids = gas.ids.copy()
+    solver.compute(gas, active)
+    assert np.array_equal(gas.ids, ids)  # kept tree: nothing reordered
+    HydroSolver(config).compute(fresh, active[np.argsort(ids)][fresh.ids])
+    back = np.argsort(fresh.ids)[gas.ids]  # fresh row of each particle of gas
+    assert not np.array_equal(back, np.arange(len(gas)))  # the new tree did reorder
+    for name in ("smoothing_length", "density", "pressure", "acceleration_hydro", "du_dt"):
+        mine, other = getattr(gas, name)[active], getattr(fresh, name)[back][active]
+        assert np.abs(mine - other).max() <= 1e-11 * np.abs(other).max(), name
