@@ -22,7 +22,7 @@ tree by tree).  Runs:
   in trees that have it there).  ``--fast`` switches FAST (theory.md §7.5) on in every run.
 
 Phases are the exclusive wall time inside named functions, wrapped at run time (no
-timers in the code itself): tree (hydro octree + reorder), lists (leaf interaction
+timers in the code itself): tree (hydro octree build or refresh + reorder), lists (leaf interaction
 lists), smoothing (smoothing-length solver), density, force, predict (inactive
 particles' state), gravity build, gravity walk, limiter (the time-step limiter's neighbour
 passes), step (the per-step passes: drifts, active sets, kicks, bins, alpha, energies), io
@@ -77,6 +77,7 @@ class PhaseClock:
 # (module, attribute, phase); attributes missing in a source tree are skipped
 _PATCHES = [
     ("disph.hydro.engine", "build_octree", "tree"),
+    ("disph.hydro.engine", "refresh_octree", "tree"),
     ("disph.particles", "ParticleSet.reorder", "tree"),
     ("disph.hydro.engine", "interaction_lists", "lists"),
     ("disph.hydro.engine", "HydroSolver._lists", "lists"),

@@ -82,6 +82,11 @@ def save_checkpoint(path, sim: Simulation, metadata: dict | None = None) -> Path
                 tree_group = f.create_group("gravity_tree")  # the kept tree, so a restart walks the same one
                 for name, array in sim.gravity.tree_state(sim.gas, sim.dm).items():
                     tree_group.create_dataset(name, data=array)
+            tree = sim.solver.tree_state()
+            if tree is not None:  # the kept hydro tree: the run continues on it as the saved one would
+                group = f.create_group("hydro_tree")
+                for field, array in tree.items():
+                    group.create_dataset(field, data=array)
             history = f.create_group("history")
             for field in dataclasses.fields(StepRecord):
                 history.create_dataset(field.name, data=np.array([getattr(r, field.name) for r in sim.history]))
@@ -123,6 +128,7 @@ def load_checkpoint(path) -> tuple[Simulation, dict]:
         gas = _particles(f["gas"], GAS_FIELDS, path)
         dm = _particles(f["dm"], DM_FIELDS, path) if "dm" in f else None
         tree_state = {k: np.array(v) for k, v in f["gravity_tree"].items()} if "gravity_tree" in f else {}
+        tree = {k: np.array(v) for k, v in f["hydro_tree"].items()} if "hydro_tree" in f else None
         history_group = f["history"]
         columns = {k: np.array(history_group[k]) for k in history_group}
     hydro = dict(config["hydro"])
@@ -140,6 +146,8 @@ def load_checkpoint(path) -> tuple[Simulation, dict]:
     sim.output_index = state["output_index"]
     sim.segment = state["segment"]
     sim._initialised = state["initialised"]
+    if tree is not None:
+        sim.solver.restore_tree_state(sim.gas, tree)
     if sim._initialised and sim.segment is None:
         # saved between segments: the next segment starts with the limiter, which reuses the
         # neighbour lists of the last (all-particle) force computation
