@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from .kernels import VOLUME_UNIT_SPHERE, kernel_dw, kernel_w
+from .kernels import DEFAULT_KERNEL, VOLUME_UNIT_SPHERE, kernel_dw, kernel_w
 from .tree import SERIAL_LIST_LEAVES, Octree, interaction_lists, leaf_hmax, leaves_with
 
 COUNT = 0
@@ -47,7 +47,7 @@ class NeighbourSettings:
     target: float = 128.0
     tolerance: float = 8.0
     mode: str = "count"
-    kernel: str = "wendland_c4"
+    kernel: str = DEFAULT_KERNEL
     max_iterations: int = 60
 
     def __post_init__(self):

@@ -266,7 +266,7 @@ class Simulation:
             if max_steps is not None and self.step_count >= max_steps:
                 return False
             wall = _time.perf_counter()
-            ti_next = min(next_sync(s.ti_begin, s.time_bin) for s in (self.gas, self.dm) if s is not None)
+            ti_next = self._next_tick()
             t_new = seg["t_begin"] + ti_next * seg["tick"] if ti_next < ti_end else t_stop
             self._drift_to(t_new)
             active = select_active(self.gas, self.dm, ti_next, self._fast)
@@ -289,6 +289,10 @@ class Simulation:
                 on_step(self)
         self.segment = None
         return True
+
+    def _next_tick(self) -> int:
+        """The next sync point: the earliest step end of any particle (theory.md §7.3)."""
+        return min(next_sync(s.ti_begin, s.time_bin) for s in (self.gas, self.dm) if s is not None)
 
     def _drift_to(self, t_new: float) -> None:
         """Drift everyone to ``t_new`` (theory.md §7.1), wrapping periodic gas positions into the box."""

@@ -44,6 +44,8 @@ def _one_process(name):
     resolution, cross, t_end, max_steps = CASES[name]
     problem, config, settings = PROBLEMS[name](resolution, cross)
     sim = Simulation(problem.gas, config, timestep=settings)
+    # the ranks build a new tree every step; the same here, so neighbours are summed in the same order
+    sim.solver.keep_tree = False
     sim.run(t_end, max_steps=max_steps)
     return _sorted(sim.gas), sim
 
@@ -117,7 +119,9 @@ def test_two_ranks_reproduce_one_process(one_process, tmp_path, name):
     for field in RESULT_FIELDS:
         assert np.array_equal(result[field], reference[field]), field
     # conservation as in one process: total energy (summed over ranks each step) and momentum
-    assert np.array_equal(result["energy"], [r.total_energy for r in sim.history])
+    # (the energy sums are per rank, then over ranks: another order of the same terms, so they
+    # agree to the round-off of ~10^4 terms, ~1e-14 relative, not bitwise)
+    assert np.allclose(result["energy"], [r.total_energy for r in sim.history], rtol=1e-12, atol=0.0)
     momentum = (result["masses"][:, None] * result["velocities"]).sum(axis=0)
     reference_momentum = (reference["masses"][:, None] * reference["velocities"]).sum(axis=0)
     assert np.array_equal(momentum, reference_momentum)

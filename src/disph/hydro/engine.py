@@ -29,7 +29,7 @@ import numba as nb
 import numpy as np
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
-from ..kernels import kernel_dw_over_q, kernel_id, kernel_w
+from ..kernels import DEFAULT_KERNEL, kernel_dw_over_q, kernel_id, kernel_w
 from ..neighbours import (
     NeighbourSettings,
     compact_within,
@@ -417,9 +417,9 @@ class HydroConfig:
     see BENCHMARKS.md).
     """
 
-    scheme: str = "disph"
+    scheme: str = schemes.DEFAULT_SCHEME
     scheme_parameters: tuple = ()
-    kernel: str = "wendland_c4"
+    kernel: str = DEFAULT_KERNEL
     dim: int = 3
     gamma: float = 5.0 / 3.0
     periodic: bool = False
@@ -473,6 +473,9 @@ class HydroSolver:
     boxes are refreshed at the current positions; :meth:`tree_state` holds what a
     checkpoint needs to continue bit for bit.
     """
+
+    keep_tree: bool = True
+    """False: build a new tree (and reorder) at every compute, as the distributed solver does."""
 
     def __init__(self, config: HydroConfig):
         self.config = config
@@ -597,8 +600,8 @@ class HydroSolver:
         """
         cfg = self.config
         tree = self._tree
-        if active is not None and tree is not None and self._tree_owner is gas and tree.num_particles == len(gas) \
-                and not active.all():
+        if self.keep_tree and active is not None and tree is not None and self._tree_owner is gas \
+                and tree.num_particles == len(gas) and not active.all():
             reach = float(gas.smoothing_length.max()) if cfg.periodic else 0.0
             if refresh_octree(tree, gas.positions, TREE_MARGIN, reach):
                 return tree, np.ascontiguousarray(active, dtype=np.bool_)

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from disph import constants
+from disph.kernels import DEFAULT_KERNEL
 from disph.kernels import kernel_gamma as _kernel_gamma
 from disph.units import ASTRO_UNITS, UnitSystem
 
@@ -27,10 +28,6 @@ from .snapshot_schema import GAS_FIELDS
 
 DEFAULT_MEAN_MOLECULAR_WEIGHT = constants.DEFAULT_MEAN_MOLECULAR_WEIGHT
 """Fully ionised primordial gas (theory.md §8.6), used when a file gives no MeanMolecularWeights."""
-
-DEFAULT_KERNEL = "wendland_c4"
-"""Kernel assumed when a file names none (and its gamma_K is then that of Wendland C4)."""
-
 
 def _as_vectors(name: str, value, count: int | None = None) -> np.ndarray:
     array = np.ascontiguousarray(value, dtype=np.float64)

@@ -12,7 +12,7 @@ import h5py
 import numpy as np
 
 from disph import __version__, constants
-from disph.kernels import kernel_gamma
+from disph.kernels import DEFAULT_KERNEL, kernel_gamma
 from disph.units import ASTRO_UNITS, UnitSystem
 
 from .snapshot_schema import (
@@ -240,7 +240,7 @@ def write_snapshot(
     cosmology: dict | None = None,
     parameters: dict | None = None,
     scheme_name: str = "unknown",
-    kernel_name: str = "wendland_c4",
+    kernel_name: str = DEFAULT_KERNEL,
     gamma: float = 5.0 / 3.0,
     box_size=None,
     extra_header: dict | None = None,

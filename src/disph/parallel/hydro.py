@@ -86,6 +86,8 @@ class DistributedHydroSolver:
         self.comm = comm
         self.engine = HydroSolver(config)
         self._limiter_engine = HydroSolver(config)
+        # each compute sees a new local + ghost set: a new tree every step (no kept tree yet)
+        self.engine.keep_tree = self._limiter_engine.keep_tree = False
         args = (comm, config.dim, config.periodic, config.box_size, config.leaf_size)
         self._near = GhostExchange(*args)
         self._outer = GhostExchange(*args)

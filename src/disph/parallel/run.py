@@ -11,23 +11,19 @@ replaces what must see every rank:
   and the key ranges are re-balanced by cost when the imbalance passes the threshold;
 * diagnostics (energies, active counts) summed over ranks.
 
-The segment loop below is the single-process loop less gravity, dark matter and FAST,
-with the global reductions added; a hook for the next sync time in
-:class:`~disph.simulation.Simulation` would let this class drop its copy.
+The segment loop is the single-process one; this class overrides its hooks for the next
+sync time, the drift (followed by the migration) and the bins of one global step.
 """
 
 from __future__ import annotations
 
-import time as _time
 import zlib
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..hydro.viscosity import update_alpha
 from ..simulation import Simulation, StepRecord
-from ..timestepping.integrator import drift, finish_step, start_step
-from ..timestepping.timeline import MAX_BIN, step_ticks
+from ..timestepping.timeline import step_ticks
 from .comm import SerialCommunicator, world
 from .domain import Decomposition
 from .hydro import DistributedHydroSolver, agree_on_failure
@@ -86,59 +82,23 @@ class DistributedSimulation(Simulation):
         self._initialised = True
         self.history.append(self._record(0.0, 0.0, len(self.gas), 0))
 
-    def _wanted_steps(self, species, is_gas, part="all"):
-        dt = super()._wanted_steps(species, is_gas, part)
+    def _new_bins(self, species, index, is_gas, part, tick, top_bin, ti_now, old_bins):
+        bins = super()._new_bins(species, index, is_gas, part, tick, top_bin, ti_now, old_bins)
         if not self.timestep.individual:  # one global step: the smallest on any rank
-            dt[:] = self.comm.allreduce(np.array([dt.min() if dt.size else np.inf]), "min")[0]
-        return dt
+            local = bins.min() if bins.size else np.iinfo(np.int64).max
+            bins[:] = self.comm.allreduce(np.array([local], dtype=np.int64), "min")[0]
+        return bins
 
-    def _global_next_tick(self) -> int:
+    def _next_tick(self) -> int:
+        """The next sync point: the global minimum over ranks of the particles' step ends (collective)."""
         gas = self.gas
         local = (gas.ti_begin + step_ticks(gas.time_bin)).min() if len(gas) else np.iinfo(np.int64).max
         return int(self.comm.allreduce(np.array([local], dtype=np.int64), "min")[0])
 
-    def _run_segment(self, t_stop: float, on_step, max_steps) -> bool:
-        if self.segment is None or self.segment["t_stop"] != t_stop:
-            self._begin_segment(t_stop)
-        seg = self.segment
-        t0, tick, top_bin = seg["t_begin"], seg["tick"], seg["top_bin"]
-        ti_end = 1 << MAX_BIN
-        while seg["ti_now"] < ti_end:
-            if max_steps is not None and self.step_count >= max_steps:
-                return False
-            wall = _time.perf_counter()
-            ti_next = self._global_next_tick()
-            t_new = t0 + ti_next * tick if ti_next < ti_end else t_stop
-            drift(self.gas, t_new - self.time, t_new)
-            if self.hydro.periodic:
-                box = np.asarray(self.hydro.box_size)[: self.hydro.dim]
-                self.gas.positions[:, : self.hydro.dim] %= box
-            self.decomposition.update(self.gas)
-            gas = self.gas
-            gas_active = gas.ti_begin + step_ticks(gas.time_bin) == ti_next
-            self.solver.compute(gas, gas_active, validate=False, time=t_new)
-            gas_active = gas.ti_begin + step_ticks(gas.time_bin) == ti_next  # the solver reordered the gas
-            finish_step(gas, gas_active)
-            update_alpha(gas.alpha_visc, gas.div_v, gas.soundspeed, gas.smoothing_length, gas.time_step,
-                         self.hydro.viscosity, gas_active)
-            dt = t_new - self.time
-            self.time = t_new
-            seg["ti_now"] = ti_next
-            self.step_count += 1
-            n_active = int(gas_active.sum())
-            if ti_next < ti_end:
-                woken = self._choose_bins(ti_next, tick, top_bin, gas_active, None)
-                gas_start = gas_active | woken
-                gas.ti_begin[gas_start] = ti_next
-                start_step(gas, t_new, step_ticks(gas.time_bin) * tick, gas_start)
-            self.history.append(self._record(dt, _time.perf_counter() - wall, n_active, 0))
-            if ti_next >= ti_end:
-                self.time = t_stop
-                self.segment = None
-            if on_step:
-                on_step(self)
-        self.segment = None
-        return True
+    def _drift_to(self, t_new: float) -> None:
+        """Drift this rank's gas, then move particles to the ranks owning their keys (collective)."""
+        super()._drift_to(t_new)
+        self.decomposition.update(self.gas)
 
     def energies(self) -> tuple[float, float, float]:
         """(kinetic, thermal, potential) energy summed over ranks (collective)."""

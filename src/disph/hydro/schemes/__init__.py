@@ -295,3 +295,6 @@ def _soundspeed(scheme_key, density_scheme, u, gamma, params):
 
 register(ssph)
 register(disph)
+
+DEFAULT_SCHEME = disph.NAME
+"""The scheme of a HydroConfig that names none."""
