@@ -97,3 +97,23 @@ def test_command_line_entry_point(runs, tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "R200/kpc" in printed and "snapshot_0001.hdf5" in printed
     assert (tmp_path / "cli" / "summary.csv").exists()
+
+
+def test_host_clump_is_found_when_the_gas_centre_is_off_the_potential_minimum(tmp_path):
+    # gas displaced by 0.2 R200: the density-weighted gas centre (profiles) lies 0.2 R200 from the
+    # minimum-energy particle (the cluster centre, seed §3.3), the DM halo's peak stays at the latter
+    snap, r200, _ = nfw_snapshot(6000, seed=5)
+    gas = GasParticles(positions=snap.gas.positions + [0.2 * r200, 0.0, 0.0], velocities=snap.gas.velocities,
+                       masses=snap.gas.masses, particle_ids=snap.gas.particle_ids,
+                       internal_energy=snap.gas.internal_energy, softening=snap.gas.softening)
+    shifted = Snapshot(gas=gas, dm=snap.dm, redshift=0.0, time=cosmic_time(0.0))
+    (tmp_path / "run").mkdir()
+    write_swift_snapshot(tmp_path / "run" / "snapshot_0000.hdf5", shifted)
+    summary = analyze_runs([tmp_path / "run"], tmp_path / "out", clumps="last", maps=False, figures=False,
+                           verbose=False)
+    record = summary["runs"][0]["snapshots"][0]
+    offset = np.linalg.norm(np.subtract(record["density_weighted_centre_kpc"], record["centre_min_energy_kpc"]))
+    assert offset > 0.15 * r200  # the case this test is about
+    host = summary["runs"][0]["final_clumps"][0]
+    assert host["mass_msun"] > 0.5 * record["m200_msun"]  # the halo itself
+    assert host["is_host"] and host["distance_kpc"] < 0.1 * record["r200_kpc"]

@@ -247,8 +247,10 @@ def _analyze_snapshot(snap, record, stage, run, tracking, *, is_last, do_clumps,
     if core is not None:
         record.update(core_radius_kpc=core.core_radius, core_entropy=core.core_entropy)
     if do_clumps:
+        # distances and the host test from the cluster centre of seed §3.3 (the minimum-energy particle),
+        # not the gas profile centre: in a merger the two are apart by more than the host radius
         catalogue = stage("clumps", find_clumps, snap, cluster.centre_min_energy, cluster.r200,
-                          softening_dm=softening_dm, softening_gas=softening_gas, cluster_centre=centre)
+                          softening_dm=softening_dm, softening_gas=softening_gas)
         if catalogue is not None:
             record["n_clumps"] = len(catalogue)
             run["clump_catalogues"].append((catalogue, cluster.r200))
