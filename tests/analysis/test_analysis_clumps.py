@@ -202,3 +202,15 @@ def test_saddle_registers_both_groups_or_only_the_smaller():
 
     assert candidates(True) == [(0, 21), (0, 41), (22, 19)]  # (first particle, length)
     assert candidates(False) == [(0, 41), (22, 19)]
+
+
+def test_the_host_is_flagged_once_per_species_with_species_linking(scene):
+    """Centred on the largest Plummer clump, that clump is the host twice: its dark matter and, linked
+    on its own, its gas; neither may enter the substructure mass functions."""
+    _, snap, _ = scene
+    centre = np.array(CLUMPS[0][0])
+    catalogue = find_clumps(snap, centre, 1.2 * BACKGROUND_RADIUS)
+    hosts = np.flatnonzero(catalogue.is_host)
+    assert sorted(catalogue.n_gas[hosts] > 0) == [False, True]
+    assert np.all(np.linalg.norm(catalogue.position[hosts] - centre, axis=1) < 0.5 * CLUMPS[0][2])
+    assert catalogue.mass[hosts].sum() == pytest.approx(CLUMPS[0][1] * (M_DM + M_GAS), rel=0.10)

@@ -217,9 +217,10 @@ def find_clumps(snap, centre, radius: float, *, n_neighbours: int = DEFAULT_NEIG
     species) or ``"all"`` (any-species links, summed density); ``saddle``: ``"both"`` (seed) or
     ``"smaller"`` groups registered at a saddle.  Potentials use the snapshot's softenings, or
     ``softening_dm`` / ``softening_gas`` (kpc) where given.  ``cluster_centre`` (default ``centre``)
-    is the point distances are measured from.  The most massive clump is flagged as the host (the
-    cluster itself) when its density peak lies within ``host_fraction * radius`` of
-    ``cluster_centre``.  Returns an empty catalogue with a warning when nothing qualifies.
+    is the point distances are measured from.  The most massive clump (with species linking: the
+    most massive of each species) is flagged as the host (the cluster itself) when its density peak
+    lies within ``host_fraction * radius`` of ``cluster_centre``.  Returns an empty catalogue with a
+    warning when nothing qualifies.
     """
     centre = np.asarray(centre, dtype=np.float64)
     cluster_centre = centre if cluster_centre is None else np.asarray(cluster_centre, dtype=np.float64)
@@ -358,9 +359,14 @@ def find_clumps(snap, centre, radius: float, *, n_neighbours: int = DEFAULT_NEIG
     mass, gas_mass, n_gas, peak, com, vel = (a[order_out] for a in (mass, gas_mass, n_gas, peak, com, vel))
     clumps = [clumps[k] for k in order_out]
     distance = np.sqrt(((peak - cluster_centre) ** 2).sum(axis=1))
-    # the host is the most massive clump if it peaks at the cluster centre (within 10 % of the radius)
+    # the host is the most massive clump if it peaks at the cluster centre (within 10 % of the radius);
+    # with species linking every clump holds one species, and the cluster is found once per species
     is_host = np.zeros(n_clumps, bool)
-    is_host[0] = distance[0] < host_fraction * radius
+    gas_only = n_gas == np.array([c.size for c in clumps])
+    for group in ((gas_only, ~gas_only) if linking == "species" else (np.ones(n_clumps, bool),)):
+        if np.any(group):
+            first = int(np.flatnonzero(group)[0])  # clumps are sorted by mass
+            is_host[first] = distance[first] < host_fraction * radius
     return ClumpCatalogue(
         mass=mass,
         gas_mass=gas_mass,
