@@ -353,7 +353,7 @@ def _exclusive_clumps(bound_sets: list, m: _Members, min_particles: int, max_unb
 
 
 def _catalogue(clumps: list, m: _Members, density, cluster_centre, radius: float, host_fraction: float,
-               n_candidates: int, meta: dict) -> ClumpCatalogue:
+               n_candidates: int, meta: dict, linking: str) -> ClumpCatalogue:
     """The catalogue of ``clumps`` (member index arrays), most massive first."""
     positions, velocities, masses, is_gas, ids = m.positions, m.velocities, m.masses, m.is_gas, m.ids
     n_clumps = len(clumps)
@@ -367,9 +367,14 @@ def _catalogue(clumps: list, m: _Members, density, cluster_centre, radius: float
     mass, gas_mass, n_gas, peak, com, vel = (a[order_out] for a in (mass, gas_mass, n_gas, peak, com, vel))
     clumps = [clumps[k] for k in order_out]
     distance = np.sqrt(((peak - cluster_centre) ** 2).sum(axis=1))
-    # the host is the most massive clump if it peaks at the cluster centre (within 10 % of the radius)
+    # the host is the most massive clump if it peaks at the cluster centre (within 10 % of the radius);
+    # with species linking every clump holds one species, and the cluster is found once per species
     is_host = np.zeros(n_clumps, bool)
-    is_host[0] = distance[0] < host_fraction * radius
+    gas_only = n_gas == np.array([c.size for c in clumps])
+    for group in ((gas_only, ~gas_only) if linking == "species" else (np.ones(n_clumps, bool),)):
+        if np.any(group):
+            first = int(np.flatnonzero(group)[0])  # clumps are sorted by mass
+            is_host[first] = distance[first] < host_fraction * radius
     return ClumpCatalogue(
         mass=mass,
         gas_mass=gas_mass,
@@ -399,9 +404,10 @@ def find_clumps(snap, centre, radius: float, *, n_neighbours: int = DEFAULT_NEIG
     species) or ``"all"`` (any-species links, summed density); ``saddle``: ``"both"`` (seed) or
     ``"smaller"`` groups registered at a saddle.  Potentials use the snapshot's softenings, or
     ``softening_dm`` / ``softening_gas`` (kpc) where given.  ``cluster_centre`` (default ``centre``)
-    is the point distances are measured from.  The most massive clump is flagged as the host (the
-    cluster itself) when its density peak lies within ``host_fraction * radius`` of
-    ``cluster_centre``.  Returns an empty catalogue with a warning when nothing qualifies.
+    is the point distances are measured from.  The most massive clump (with species linking: the
+    most massive of each species) is flagged as the host (the cluster itself) when its density peak
+    lies within ``host_fraction * radius`` of ``cluster_centre``.  Returns an empty catalogue with a
+    warning when nothing qualifies.
     The steps are those of the module docstring.
     """
     centre = np.asarray(centre, dtype=np.float64)
@@ -439,7 +445,7 @@ def find_clumps(snap, centre, radius: float, *, n_neighbours: int = DEFAULT_NEIG
         warn(f"no self-bound clump with >= {min_particles} particles within {radius:.4g} kpc "
              f"({n_candidates} candidates examined)")
         return ClumpCatalogue.empty(n_candidates=n_candidates, **meta)
-    return _catalogue(clumps, members, density, cluster_centre, radius, host_fraction, n_candidates, meta)
+    return _catalogue(clumps, members, density, cluster_centre, radius, host_fraction, n_candidates, meta, linking)
 
 
 # ----------------------------------------------------------------------------------------------
