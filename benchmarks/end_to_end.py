@@ -128,8 +128,9 @@ def install_timers(clock: PhaseClock) -> None:
     make = engine._loops
 
     def timed_loops(*args):
-        density, force = make(*args)
-        return clock.wrap("density", density), clock.wrap("force", force)
+        loops = make(*args)  # (density, force) or (density, force, predict): trees of different ages
+        wrapped = (clock.wrap("density", loops[0]), clock.wrap("force", loops[1]))
+        return wrapped + tuple(clock.wrap("predict", loop) for loop in loops[2:])
 
     engine._loops = timed_loops
 
