@@ -115,7 +115,10 @@ def install_timers(clock: PhaseClock) -> None:
     import importlib
 
     for module_name, attribute, phase in _PATCHES:
-        module = importlib.import_module(module_name)
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError:  # a tree of another age: nothing there to time
+            continue
         owner, name = module, attribute
         if "." in attribute:
             cls, name = attribute.split(".")
