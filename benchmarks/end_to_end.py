@@ -115,7 +115,10 @@ def install_timers(clock: PhaseClock) -> None:
     import importlib
 
     for module_name, attribute, phase in _PATCHES:
-        module = importlib.import_module(module_name)
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError:  # a tree of another age: nothing there to time
+            continue
         owner, name = module, attribute
         if "." in attribute:
             cls, name = attribute.split(".")
@@ -128,8 +131,9 @@ def install_timers(clock: PhaseClock) -> None:
     make = engine._loops
 
     def timed_loops(*args):
-        density, force = make(*args)
-        return clock.wrap("density", density), clock.wrap("force", force)
+        loops = make(*args)  # (density, force) or (density, force, predict): trees of different ages
+        wrapped = (clock.wrap("density", loops[0]), clock.wrap("force", loops[1]))
+        return wrapped + tuple(clock.wrap("predict", loop) for loop in loops[2:])
 
     engine._loops = timed_loops
 
