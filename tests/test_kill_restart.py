@@ -15,10 +15,13 @@ import pytest
 import disph
 
 SOURCE = str(Path(disph.__file__).resolve().parents[1])
-PARAMS = """[santa_barbara]
+Z_END = 16.0
+# the last segment (z = 32 -> 16) is long enough for a SIGTERM sent once the restarted run has
+# written snapshot 1 to land inside the run
+PARAMS = f"""[santa_barbara]
 grid_size = 16
-z_end = 24.0
-output_redshifts = [40.0, 32.0, 24.0]
+z_end = {Z_END}
+output_redshifts = [40.0, 32.0, {Z_END}]
 """
 
 
@@ -53,7 +56,7 @@ def _wait_for(path: Path, process: subprocess.Popen, timeout: float = 300.0) -> 
 
 def _final_state(run: Path) -> dict:
     with h5py.File(run / "disph" / "snapshot_0002.hdf5", "r") as f:
-        assert abs(float(np.ravel(f["Header"].attrs["Redshift"])[0]) - 24.0) < 1e-9
+        assert abs(float(np.ravel(f["Header"].attrs["Redshift"])[0]) - Z_END) < 1e-9
         return {f"{group}/{name}": f[group][name][...] for group in ("PartType0", "PartType1") for name in f[group]}
 
 
@@ -81,8 +84,12 @@ def test_sigkill_then_sigterm_then_restart_matches_uninterrupted_run(tmp_path):
     assert process.wait(timeout=60) == -signal.SIGKILL
     assert not (run / "disph" / "snapshot_0002.hdf5").exists()
 
+    first = run / "disph" / "snapshot_0001.hdf5"
+    killed_at = first.stat().st_mtime_ns if first.exists() else -1  # the killed run may have written it
     process = _start(run, params, "--restart")
-    _wait_for(run / "disph" / "snapshot_0001.hdf5", process)
+    _wait_for(first, process)
+    while first.stat().st_mtime_ns == killed_at and process.poll() is None:  # written by the restart
+        time.sleep(0.05)
     process.send_signal(signal.SIGTERM)
     _out, err = process.communicate(timeout=120)
     if process.returncode == 0:  # the signal came after the last step: nothing to test there

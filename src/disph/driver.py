@@ -197,8 +197,9 @@ def run(plan: RunPlan, sim: Simulation, progress: bool = True, max_steps: int | 
         finally:
             if bar is not None:
                 bar.close()
-    outputs.save_checkpoint(sim)
-    _write_run_json(plan, sim, finished)
+        # still under the handler: a signal now waits for these files (a finished run then exits 0)
+        outputs.save_checkpoint(sim)
+        _write_run_json(plan, sim, finished)
     if stop.requested and not finished:
         raise RunInterrupted(stop.signum, plan.checkpoint)
     return out
