@@ -84,6 +84,7 @@ def run_status(runs: Path, grid: int, label: str) -> dict:
     info = folder / "run.json"
     if info.is_file():
         record = json.loads(info.read_text())
+        record = record.get("summary", record)  # run.json: {"summary", "parameters", "history"}; older: flat
         status.update(steps=record["steps"], wall_seconds=record["wall_seconds"])
         status["state"] = "finished" if record["finished"] else "stopped (checkpoint)"
     elif (folder / "checkpoint.hdf5").is_file() or snapshots:
