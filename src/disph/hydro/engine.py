@@ -207,8 +207,8 @@ def _make_density_loop(scheme_key, n_state, kid, dim, periodic, use_balsara):
             lo = node_start[leaf]
             hi = lo + node_count[leaf]
             m, centre, rel_x, rel_y, rel_z, index = leaf_candidates(
-                dim, periodic, box_size, x, h, active, leaf, li, offsets, nodes, node_start, node_count, bbox_min,
-                bbox_max, False)
+                dim, periodic, box_size, x, h, active, leaf, np.int64(li), offsets, nodes, node_start, node_count,
+                bbox_min, bbox_max, False)
             if m < 0:
                 continue
             r2_buf = np.empty(m)
@@ -321,8 +321,8 @@ def _make_force_loop(scheme_key, n_state, kid, dim, periodic, use_conductivity):
             lo = node_start[leaf]
             hi = lo + node_count[leaf]
             m, centre, rel_x, rel_y, rel_z, index = leaf_candidates(
-                dim, periodic, box_size, x, h, active, leaf, li, offsets, nodes, node_start, node_count, bbox_min,
-                bbox_max, True)
+                dim, periodic, box_size, x, h, active, leaf, np.int64(li), offsets, nodes, node_start, node_count,
+                bbox_min, bbox_max, True)
             if m < 0:
                 continue
             r2_buf = np.empty(m)
@@ -720,7 +720,7 @@ def _limit_leaf(li, dim, periodic, flag, leaves, offsets, nodes, node_start, nod
     if not needed:
         return
     m, centre, rel_x, rel_y, rel_z, index = leaf_candidates(
-        dim, periodic, box_size, x, h, flag, leaf, li, offsets, nodes, node_start, node_count, bbox_min,
+        dim, periodic, box_size, x, h, flag, leaf, np.int64(li), offsets, nodes, node_start, node_count, bbox_min,
         bbox_max, True)
     if m < 0:
         return
