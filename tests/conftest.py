@@ -3,7 +3,8 @@
 With ``-n 2`` (the README's test command) the test files are handed to the two workers whole
 (``loadfile``: a module-scoped run is made once, in one worker), the files that run whole
 simulations first, so that the two workers finish together; each worker gets its share of
-the numba threads (NUMBA_NUM_THREADS / workers), so two workers do not oversubscribe the cores.
+the numba threads (NUMBA_NUM_THREADS / workers), so two workers do not oversubscribe the cores
+(the environment variable itself stays: numba re-reads it and refuses a change once its threads run).
 """
 
 import os
@@ -14,13 +15,16 @@ import pytest
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "hydro"))
 
-# Files that run whole simulations or several processes: minutes of CPU together, measured
-# (BENCHMARKS.md, "Test suite time"); started first under xdist, in this order.
+# Files that run whole simulations or several processes (Santa Barbara to z = 0, a process that
+# compiles every kernel afresh, every example, kill and restart): started first under xdist, in this
+# order, so that no worker is left with one of them at the end.
+# test_cache_reproducibility compiles into a cache of its own, so it runs beside the first
+# Santa Barbara run; test_kill_restart's processes then load the kernels that run compiled.
 LONG_FILES = (
     "test_santa_barbara_run.py",
-    "test_kill_restart.py",
     "test_cache_reproducibility.py",
     "test_examples.py",
+    "test_kill_restart.py",
     "test_evrard.py",
 )
 
