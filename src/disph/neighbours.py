@@ -450,6 +450,7 @@ def leaf_candidates(dim, periodic, box_size, x, h, flag, leaf, li, offsets, node
 
     The reach is the largest support of the leaf's flagged particles.  Returns
     ``(m, centre, rel_x, rel_y, rel_z, index)``; ``m = -1`` when no particle of the leaf is flagged.
+    Callers in a ``prange`` pass ``np.int64(li)`` (the index is uint64 there: a second compiled copy).
     """
     reach = 0.0
     any_flag = False
