@@ -171,3 +171,37 @@ def test_serial_lists_of_a_few_leaves_equal_the_parallel_ones():
         expected = all_nodes[all_offsets[li]:all_offsets[li + 1]] if few[li] else []
         assert np.array_equal(nodes[offsets[li]:offsets[li + 1]], expected)
     assert offsets[-1] > 64 * (SERIAL_LIST_LEAVES - 1)  # the serial pass grew its first buffer
+
+
+@pytest.mark.parametrize("symmetric", [False, True])
+def test_narrowed_group_candidates_keep_every_pair_in_order(symmetric):
+    """A group's narrowed list is the subsequence of the leaf candidates that any pair of the
+    group can need (r < H_i, or r < max(H_i, H_j) when symmetric), exactly, in the leaf's order."""
+    from disph.neighbours import group_box, narrow_candidates
+
+    rng = np.random.default_rng(7)
+    m = 400
+    rel = rng.uniform(-1.0, 1.0, (m, 3))
+    h = rng.uniform(0.05, 0.4, m + 8)
+    index = rng.permutation(m).astype(np.int64)  # candidate k is particle index[k]
+    x = np.vstack([np.zeros((m, 3)), rng.uniform(-0.1, 0.1, (8, 3))])  # the group: particles m..m+7
+    flag = np.zeros(m + 8, dtype=np.bool_)
+    flag[m:] = True
+    flag[m + 3] = False  # an unflagged member neither widens the box nor the reach
+    x[m + 3] = (0.9, 0.9, 0.9)
+    box = group_box(3, x, np.zeros(3), h, flag, m, m + 8)
+    outs = [np.empty(m) for _ in range(3)] + [np.empty(m, dtype=np.int64)]
+    count = narrow_candidates(3, box, h, symmetric, rel[:, 0].copy(), rel[:, 1].copy(), rel[:, 2].copy(), index, m,
+                              np.empty(m), np.empty(m, dtype=np.int64), *outs)
+    kept = list(outs[3][:count])
+    needed = []
+    for k in range(m):
+        j = index[k]
+        r2 = ((x[m:][flag[m:]] - rel[k]) ** 2).sum(axis=1)
+        reach2 = np.maximum(h[m:][flag[m:]], h[j] if symmetric else 0.0) ** 2
+        if np.any(r2 < reach2):
+            needed.append(j)
+    assert set(needed) <= set(kept)
+    order = {j: k for k, j in enumerate(index)}
+    assert [order[j] for j in kept] == sorted(order[j] for j in kept)
+    assert count < m // 2  # and it narrows: most of the leaf's candidates are out of the group's reach

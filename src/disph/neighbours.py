@@ -499,11 +499,73 @@ def compact_within(r2_buf, m, h2, out):
     return count
 
 
+GROUP_SIZE = 8
+"""Consecutive particles of a leaf that share one narrowed candidate list in the pair loops
+(:func:`narrow_candidates`): on a lattice a Morton-ordered run of 8 is a 2^3 cube."""
+
+
 @nb.njit(inline="always", cache=True)
-def compact_within_either(r2_buf, h2_buf, m, h2, out):
-    """As :func:`compact_within` for r2 < max(h2, h2_buf[k]) (the force loop's pairs)."""
+def group_box(dim, x, centre, h, flag, lo, hi):
+    """Bounding box (relative to the leaf ``centre``) and largest support of the flagged particles
+    in ``lo:hi``: ``(box_lo0, box_lo1, box_lo2, box_hi0, box_hi1, box_hi2, reach)``; reach < 0 if none."""
+    b_lo0 = np.inf
+    b_lo1 = np.inf
+    b_lo2 = np.inf
+    b_hi0 = -np.inf
+    b_hi1 = -np.inf
+    b_hi2 = -np.inf
+    reach = -1.0
+    for i in range(lo, hi):
+        if not flag[i]:
+            continue
+        # the same differences as the pair loops' x_i - centre, so the box bounds them exactly
+        xi0 = x[i, 0] - centre[0]
+        xi1 = x[i, 1] - centre[1] if dim > 1 else 0.0
+        xi2 = x[i, 2] - centre[2] if dim > 2 else 0.0
+        b_lo0 = min(b_lo0, xi0)
+        b_lo1 = min(b_lo1, xi1)
+        b_lo2 = min(b_lo2, xi2)
+        b_hi0 = max(b_hi0, xi0)
+        b_hi1 = max(b_hi1, xi1)
+        b_hi2 = max(b_hi2, xi2)
+        reach = max(reach, h[i])
+    return b_lo0, b_lo1, b_lo2, b_hi0, b_hi1, b_hi2, reach
+
+
+@nb.njit(inline="always", cache=True)
+def narrow_candidates(dim, box, h, symmetric, rel_x, rel_y, rel_z, index, m, gap2_buf, keep, out_x, out_y, out_z,
+                      out_index):
+    """The leaf candidates ``0:m`` closer than the group's reach (``max(reach, h_j)`` when
+    ``symmetric``) to the group ``box`` of :func:`group_box`, copied in their order to
+    ``out_*``; returns their number.
+
+    Exact, not approximate: per dimension the gap to the box is at most |x_i - x_j| for every i
+    in the box, with the same rounded differences the pair loops use, so every pair those loops
+    accept survives, and in the same order (the loops' sums are unchanged)."""
+    b_lo0, b_lo1, b_lo2, b_hi0, b_hi1, b_hi2, reach = box
+    reach2 = reach * reach
+    for k in range(m):  # branch-free, vectorisable
+        g0 = max(max(b_lo0 - rel_x[k], rel_x[k] - b_hi0), 0.0)
+        gap2 = g0 * g0
+        if dim > 1:
+            g1 = max(max(b_lo1 - rel_y[k], rel_y[k] - b_hi1), 0.0)
+            gap2 += g1 * g1
+        if dim > 2:
+            g2 = max(max(b_lo2 - rel_z[k], rel_z[k] - b_hi2), 0.0)
+            gap2 += g2 * g2
+        gap2_buf[k] = gap2
     count = 0
-    for k in range(m):
-        out[count] = k
-        count += 1 if r2_buf[k] < max(h2, h2_buf[k]) else 0
+    if symmetric:
+        for k in range(m):
+            h_k = h[index[k]]
+            keep[count] = k
+            count += 1 if gap2_buf[k] < max(reach2, h_k * h_k) else 0
+    else:
+        count = compact_within(gap2_buf, m, reach2, keep)
+    for t in range(count):
+        k = keep[t]
+        out_x[t] = rel_x[k]
+        out_y[t] = rel_y[k]
+        out_z[t] = rel_z[k]
+        out_index[t] = index[k]
     return count

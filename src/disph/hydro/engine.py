@@ -1,7 +1,11 @@
 """The SPH neighbour loops, generic over the hydro scheme (theory.md §2–5).
 
 Two loops, both gathers over the leaf interaction lists of :mod:`disph.tree`,
-``prange`` over leaves, writing only particle i (no races, no atomics):
+``prange`` over leaves, writing only particle i (no races, no atomics).  Each leaf's
+candidates are narrowed once more for each run of ``GROUP_SIZE`` particles
+(:func:`disph.neighbours.narrow_candidates`); the pair arithmetic runs over contiguous
+tables (vectorised) and the sums follow in neighbour order, so the results do not
+depend on the grouping, the thread count or the numba cache state:
 
 1. **density** (j with r_ij < H_i): rho, number density n, their H derivatives,
    div v, |curl v|, |grad u|, and the scheme's extra sums; then the scheme's
@@ -27,15 +31,19 @@ from typing import NamedTuple
 
 import numba as nb
 import numpy as np
+from numba import types
+from numba.extending import intrinsic
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from ..kernels import DEFAULT_KERNEL, kernel_dw_over_q, kernel_id, kernel_w
 from ..neighbours import (
+    GROUP_SIZE,
     NeighbourSettings,
     compact_within,
-    compact_within_either,
     fill_distances,
+    group_box,
     leaf_candidates,
+    narrow_candidates,
     smoothing_length_from_tree,
     solve_smoothing_lengths,
 )
@@ -168,15 +176,6 @@ def _make_predict_loop(scheme_key, n_state):
 
 
 @nb.njit(inline="always", cache=True)
-def _separation(dim, xi0, xi1, xi2, rel_x, rel_y, rel_z, k):
-    """dx = x_i - x_j of candidate k; components beyond dim are zero."""
-    dx0 = xi0 - rel_x[k]
-    dx1 = xi1 - rel_y[k] if dim > 1 else 0.0
-    dx2 = xi2 - rel_z[k] if dim > 2 else 0.0
-    return dx0, dx1, dx2
-
-
-@nb.njit(inline="always", cache=True)
 def _finish_kinematics(use_balsara, dim, h_i, u_i, rho_i, hd2, dvx, cx, cy, cz, gx, gy, gz, c_i, alpha_cond_max):
     """div v, |curl v|, |grad u| from the raw sums (theory.md §4.3, §5), the Balsara factor and
     the conductivity switch."""
@@ -187,10 +186,98 @@ def _finish_kinematics(use_balsara, dim, h_i, u_i, rho_i, hd2, dvx, cx, cy, cz, 
     return div_v, curl, gnorm, balsara, conductivity_switch(h_i, gnorm, u_i, alpha_cond_max)
 
 
+@intrinsic
+def _column_tuple(typingctx, table, row, col, length):
+    """``(table[row, col], table[row + 1, col], ...)``, ``length`` (a compile-time constant)
+    entries of one column of a 2D array as a tuple: unlike ``to_fixed_tuple`` of a column view
+    it leaves the loop around it vectorisable."""
+    if not isinstance(length, types.IntegerLiteral):
+        return None
+    n = length.literal_value
+    signature = types.UniTuple(table.dtype, n)(table, row, col, length)
+
+    def codegen(context, builder, sig, args):
+        def get(tab, r, c):
+            return tab[r, c]
+
+        first = context.cast(builder, args[1], sig.args[1], types.intp)
+        column = context.cast(builder, args[2], sig.args[2], types.intp)
+        items = []
+        for k in range(n):
+            r = builder.add(first, context.get_constant(types.intp, k))
+            items.append(context.compile_internal(builder, get, table.dtype(table, types.intp, types.intp),
+                                                  (args[0], r, column)))
+        return context.make_tuple(builder, sig.return_type, items)
+
+    return signature, codegen
+
+
+# Rows of the density pass's pair table (column t = neighbour t of particle i): r^2, dx (3), m_j,
+# u_j, v_j (3).  Gathered once, the pair arithmetic then reads one contiguous table and writes
+# another, which the compiler vectorises (with more separate arrays it gives up).
+_R2, _DX, _MASS, _U, _V = 0, 1, 4, 5, 6
+
+
+@nb.njit(inline="always", cache=True)
+def _gather_pairs(dim, xi0, xi1, xi2, r2_buf, within, count, group_x, group_y, group_z, group_index, mass, u, v,
+                  pairs):
+    """Fill the rows r^2 ... v_j of ``pairs[:, :count]`` for the group's neighbours ``within[:count]``."""
+    for t in range(count):
+        s = within[t]
+        j = group_index[s]
+        pairs[_R2, t] = r2_buf[s]
+        pairs[_DX, t] = xi0 - group_x[s]
+        pairs[_DX + 1, t] = xi1 - group_y[s] if dim > 1 else 0.0
+        pairs[_DX + 2, t] = xi2 - group_z[s] if dim > 2 else 0.0
+        pairs[_MASS, t] = mass[j]
+        pairs[_U, t] = u[j]
+        pairs[_V, t] = v[j, 0]
+        pairs[_V + 1, t] = v[j, 1]
+        pairs[_V + 2, t] = v[j, 2]
+
+
+@nb.njit(inline="always", cache=True)
+def _density_pair_terms(kid, dim, vi0, vi1, vi2, u_i, hinv, pairs, count, terms):
+    """Per-pair terms of particle i's density sums, one column per neighbour t (no sums here:
+    branch-free and vectorisable; the caller adds them up in neighbour order).  Rows: w,
+    D w + q w', then (F = m_j w'(q)/q, grad W without its H power) v_ij.dx F, the three
+    components of (v_ij x dx) F and of (u_j - u_i) F dx."""
+    for t in range(count):
+        dx0 = pairs[_DX, t]
+        dx1 = pairs[_DX + 1, t]
+        dx2 = pairs[_DX + 2, t]
+        q = math.sqrt(pairs[_R2, t]) * hinv
+        w = kernel_w(kid, dim, q)
+        w_over_q = kernel_dw_over_q(kid, dim, q)
+        m_j = pairs[_MASS, t]
+        terms[0, t] = w
+        terms[1, t] = dim * w + q * q * w_over_q
+        # grad W = dx w'(q)/(q H^(D+2)); the self pair has dx = 0 and adds nothing
+        f = m_j * w_over_q
+        vx = vi0 - pairs[_V, t]
+        vy = vi1 - pairs[_V + 1, t]
+        vz = vi2 - pairs[_V + 2, t]
+        terms[2, t] = f * (vx * dx0 + vy * dx1 + vz * dx2)
+        if dim > 1:
+            terms[3, t] = f * (vy * dx2 - vz * dx1)
+            terms[4, t] = f * (vz * dx0 - vx * dx2)
+            terms[5, t] = f * (vx * dx1 - vy * dx0)
+        du = f * (pairs[_U, t] - u_i)
+        terms[6, t] = du * dx0
+        terms[7, t] = du * dx1
+        terms[8, t] = du * dx2
+
+
+_DENSITY_TERMS = 9
+
+
 def _make_density_loop(scheme_key, n_state, kid, dim, periodic, use_balsara):
     # The scheme's calls stay in this body: they resolve the closure's scheme key at compile
     # time, which a module-level helper would not see (and a closure helper would defeat the cache).
-    @nb.njit(cache=True, parallel=True)
+    # Per leaf: one gather of candidates; per group of GROUP_SIZE particles: the candidates
+    # narrowed to the group; per particle: distances, the neighbours, their terms (vectorised),
+    # then the sums in neighbour order.  error_model="numpy": no zero-division branches.
+    @nb.njit(cache=True, parallel=True, error_model="numpy")
     def density_loop(lists, arrays, constants):
         active, leaves, offsets, nodes = lists.active, lists.leaves, lists.offsets, lists.nodes
         node_start, node_count, bbox_min, bbox_max = lists.node_start, lists.node_count, lists.bbox_min, lists.bbox_max
@@ -204,8 +291,6 @@ def _make_density_loop(scheme_key, n_state, kid, dim, periodic, use_balsara):
                                                    constants.alpha_cond_max)
         for li in nb.prange(leaves.size):
             leaf = leaves[li]
-            lo = node_start[leaf]
-            hi = lo + node_count[leaf]
             m, centre, rel_x, rel_y, rel_z, index = leaf_candidates(
                 dim, periodic, box_size, x, h, active, leaf, li, offsets, nodes, node_start, node_count, bbox_min,
                 bbox_max, False)
@@ -213,100 +298,138 @@ def _make_density_loop(scheme_key, n_state, kid, dim, periodic, use_balsara):
                 continue
             r2_buf = np.empty(m)
             within = np.empty(m, dtype=np.int64)
-            for i in range(lo, hi):
-                if not active[i]:
-                    continue
-                h_i = h[i]
-                hinv = 1.0 / h_i
-                xi0 = x[i, 0] - centre[0]
-                xi1 = x[i, 1] - centre[1]
-                xi2 = x[i, 2] - centre[2]
-                fill_distances(dim, xi0, xi1, xi2, rel_x, rel_y, rel_z, m, r2_buf)
-                rho_i = 0.0
-                n_i = 0.0
-                drho = 0.0
-                dn = 0.0
-                acc = schemes.density_init(scheme_key)
-                dvx = 0.0  # sum m_j v_ij . dx F  (F = dW/dr / r without H power)
-                cx = 0.0
-                cy = 0.0
-                cz = 0.0
-                gx = 0.0
-                gy = 0.0
-                gz = 0.0
-                count = compact_within(r2_buf, m, h_i * h_i, within)
-                for t in range(count):
-                    k = within[t]
-                    j = index[k]
-                    dx0, dx1, dx2 = _separation(dim, xi0, xi1, xi2, rel_x, rel_y, rel_z, k)
-                    q = math.sqrt(r2_buf[k]) * hinv
-                    w = kernel_w(kid, dim, q)
-                    w_over_q = kernel_dw_over_q(kid, dim, q)
-                    dwh = dim * w + q * q * w_over_q  # = D w + q w'(q)
-                    m_j = mass[j]
-                    rho_i += m_j * w
-                    n_i += w
-                    drho += m_j * dwh
-                    dn += dwh
-                    acc = schemes.density_pair(scheme_key, acc, m_j, u[j], w, dwh, params)
-                    # grad W = dx w'(q)/(q H^(D+2)); the self pair has dx = 0 and adds nothing
-                    f = m_j * w_over_q
-                    vx = v[i, 0] - v[j, 0]
-                    vy = v[i, 1] - v[j, 1]
-                    vz = v[i, 2] - v[j, 2]
-                    dvx += f * (vx * dx0 + vy * dx1 + vz * dx2)
-                    if dim > 1:
-                        cx += f * (vy * dx2 - vz * dx1)
-                        cy += f * (vz * dx0 - vx * dx2)
-                        cz += f * (vx * dx1 - vy * dx0)
-                    du = f * (u[j] - u[i])
-                    gx += du * dx0
-                    gy += du * dx1
-                    gz += du * dx2
-                hd = hinv ** dim
-                hd1 = hd * hinv
-                rho_i *= hd
-                n_i *= hd
-                rho[i] = rho_i
-                number_density[i] = n_i
-                neighbour_count[i] = count
-                # theory.md §2: d rho/dH = -(1/H^(D+1)) sum m_j [D w + q w']
-                local = schemes.DensityLocal(h_i, dim, mass[i], u[i], rho_i, n_i, -drho * hd1, -dn * hd1, hd, hd1)
-                p_i, dens_i, s_i = schemes.density_finish(scheme_key, acc, local, gamma, params)
-                pressure[i] = p_i
-                density_scheme[i] = dens_i
-                for s in range(n_state):
-                    state[i, s] = s_i[s]
-                c_i = schemes.soundspeed(scheme_key, dens_i, u[i], gamma, params)
-                soundspeed[i] = c_i
-                div_i, curl_i, grad_u_i, balsara_i, alpha_cond_i = _finish_kinematics(
-                    use_balsara, dim, h_i, u[i], rho_i, hd1 * hinv, dvx, cx, cy, cz, gx, gy, gz, c_i, alpha_cond_max)
-                div_v[i] = div_i
-                curl_v[i] = curl_i
-                grad_u[i] = grad_u_i
-                balsara[i] = balsara_i
-                alpha_cond[i] = alpha_cond_i
+            group_x, group_y, group_z = np.empty(m), np.empty(m), np.empty(m)
+            group_index = np.empty(m, dtype=np.int64)
+            pairs = np.zeros((_V + 3, m))
+            terms = np.zeros((_DENSITY_TERMS, m))
+            for lo in range(node_start[leaf], node_start[leaf] + node_count[leaf], GROUP_SIZE):
+                hi = min(lo + GROUP_SIZE, node_start[leaf] + node_count[leaf])
+                box = group_box(dim, x, centre, h, active, lo, hi)
+                if box[6] < 0.0:
+                    continue  # no active particle in the group
+                mg = narrow_candidates(dim, box, h, False, rel_x, rel_y, rel_z, index, m, r2_buf, within, group_x,
+                                       group_y, group_z, group_index)
+                for i in range(lo, hi):
+                    if not active[i]:
+                        continue
+                    h_i = h[i]
+                    hinv = 1.0 / h_i
+                    xi0 = x[i, 0] - centre[0]
+                    xi1 = x[i, 1] - centre[1]
+                    xi2 = x[i, 2] - centre[2]
+                    fill_distances(dim, xi0, xi1, xi2, group_x, group_y, group_z, mg, r2_buf)
+                    count = compact_within(r2_buf, mg, h_i * h_i, within)
+                    _gather_pairs(dim, xi0, xi1, xi2, r2_buf, within, count, group_x, group_y, group_z, group_index,
+                                  mass, u, v, pairs)
+                    _density_pair_terms(kid, dim, v[i, 0], v[i, 1], v[i, 2], u[i], hinv, pairs, count, terms)
+                    rho_i = 0.0
+                    n_i = 0.0
+                    drho = 0.0
+                    dn = 0.0
+                    acc = schemes.density_init(scheme_key)
+                    dvx = 0.0  # sum m_j v_ij . dx F  (F = dW/dr / r without H power)
+                    cx = 0.0
+                    cy = 0.0
+                    cz = 0.0
+                    gx = 0.0
+                    gy = 0.0
+                    gz = 0.0
+                    for t in range(count):  # the sums, in neighbour order
+                        m_j = pairs[_MASS, t]
+                        w = terms[0, t]
+                        dwh = terms[1, t]
+                        rho_i += m_j * w
+                        n_i += w
+                        drho += m_j * dwh
+                        dn += dwh
+                        acc = schemes.density_pair(scheme_key, acc, m_j, pairs[_U, t], w, dwh, params)
+                        dvx += terms[2, t]
+                        if dim > 1:
+                            cx += terms[3, t]
+                            cy += terms[4, t]
+                            cz += terms[5, t]
+                        gx += terms[6, t]
+                        gy += terms[7, t]
+                        gz += terms[8, t]
+                    hd = hinv ** dim
+                    hd1 = hd * hinv
+                    rho_i *= hd
+                    n_i *= hd
+                    rho[i] = rho_i
+                    number_density[i] = n_i
+                    neighbour_count[i] = count
+                    # theory.md §2: d rho/dH = -(1/H^(D+1)) sum m_j [D w + q w']
+                    local = schemes.DensityLocal(h_i, dim, mass[i], u[i], rho_i, n_i, -drho * hd1, -dn * hd1, hd,
+                                                 hd1)
+                    p_i, dens_i, s_i = schemes.density_finish(scheme_key, acc, local, gamma, params)
+                    pressure[i] = p_i
+                    density_scheme[i] = dens_i
+                    for s in range(n_state):
+                        state[i, s] = s_i[s]
+                    c_i = schemes.soundspeed(scheme_key, dens_i, u[i], gamma, params)
+                    soundspeed[i] = c_i
+                    div_i, curl_i, grad_u_i, balsara_i, alpha_cond_i = _finish_kinematics(
+                        use_balsara, dim, h_i, u[i], rho_i, hd1 * hinv, dvx, cx, cy, cz, gx, gy, gz, c_i,
+                        alpha_cond_max)
+                    div_v[i] = div_i
+                    curl_v[i] = curl_i
+                    grad_u[i] = grad_u_i
+                    balsara[i] = balsara_i
+                    alpha_cond[i] = alpha_cond_i
 
     return density_loop
 
 
+_FORCE_TERMS = 6
+
+# Rows of the force pass's group table (column s = candidate s of the group): position relative
+# to the leaf centre (3), r^2 to the current particle, H_j^2, 1/H_j, H_j^-(D+2), m_j, u_j, v_j (3),
+# c_j, rho_j, alpha_j, Balsara_j, alpha_cond_j, P_j, then the scheme state of j.
+_GX, _GR2, _GH2, _GHINV, _GHPOW, _GMASS, _GU, _GV = 0, 3, 4, 5, 6, 7, 8, 9
+_GC, _GRHO, _GALPHA, _GBALSARA, _GALPHA_COND, _GP, _GSTATE = 12, 13, 14, 15, 16, 17, 18
+
+
 @nb.njit(inline="always", cache=True)
-def _support_buffers(dim, h, index, m):
-    """H_j^2, 1/H_j and H_j^-(D+2) of a leaf's m candidates."""
-    h2_buf = np.empty(m)
-    hinv_buf = np.empty(m)
-    hpow_buf = np.empty(m)
-    for k in range(m):
-        h_k = h[index[k]]
-        h2_buf[k] = h_k * h_k
-        hinv_buf[k] = 1.0 / h_k
-        hpow_buf[k] = hinv_buf[k] ** (dim + 2)
-    return h2_buf, hinv_buf, hpow_buf
+def _force_group_table(dim, n_state, use_conductivity, x, h, flag, centre, lo, hi, rel_x, rel_y, rel_z, index, m,
+                       scratch, keep, group_index, mass, u, v, soundspeed, rho, alpha_visc, balsara, alpha_cond,
+                       pressure, state, table):
+    """The group ``lo:hi``'s candidates (symmetric reach) and their fields in ``table[:, :count]``
+    (rows above); returns count, -1 when no particle of the group is flagged."""
+    box = group_box(dim, x, centre, h, flag, lo, hi)
+    if box[6] < 0.0:
+        return -1
+    count = narrow_candidates(dim, box, h, True, rel_x, rel_y, rel_z, index, m, scratch, keep,
+                              table[_GX], table[_GX + 1], table[_GX + 2], group_index)
+    for s in range(count):
+        j = group_index[s]
+        h_j = h[j]
+        table[_GH2, s] = h_j * h_j
+        table[_GHINV, s] = 1.0 / h_j
+        table[_GHPOW, s] = table[_GHINV, s] ** (dim + 2)
+        table[_GMASS, s] = mass[j]
+        table[_GU, s] = u[j]
+        table[_GV, s] = v[j, 0]
+        table[_GV + 1, s] = v[j, 1]
+        table[_GV + 2, s] = v[j, 2]
+        table[_GC, s] = soundspeed[j]
+        table[_GRHO, s] = rho[j]
+        table[_GALPHA, s] = alpha_visc[j]
+        table[_GBALSARA, s] = balsara[j]
+        if use_conductivity:
+            table[_GALPHA_COND, s] = alpha_cond[j]
+            table[_GP, s] = pressure[j]
+        for c in range(n_state):
+            table[_GSTATE + c, s] = state[j, c]
+    return count
 
 
 def _make_force_loop(scheme_key, n_state, kid, dim, periodic, use_conductivity):
-    # Long for the same reason as the density loop: the scheme's pair call needs the closure key.
-    @nb.njit(cache=True, parallel=True)
+    # Long for the same reason as the density loop (the scheme's pair call needs the closure key).
+    # Per leaf: one gather of candidates; per group of GROUP_SIZE particles: a table of the narrowed
+    # candidates and their fields; per particle: the pair terms of every candidate of the table
+    # (contiguous, branch-free, vectorised; non-pairs give exact zeros), then the sums in candidate
+    # order, which add the pairs in the order of a neighbour list (x + 0 = x).
+    @nb.njit(cache=True, parallel=True, error_model="numpy")
     def force_loop(lists, arrays, constants):
         active, leaves, offsets, nodes = lists.active, lists.leaves, lists.offsets, lists.nodes
         node_start, node_count, bbox_min, bbox_max = lists.node_start, lists.node_count, lists.bbox_min, lists.bbox_max
@@ -318,74 +441,95 @@ def _make_force_loop(scheme_key, n_state, kid, dim, periodic, use_conductivity):
         beta, cond_prefactor = constants.beta, constants.cond_prefactor
         for li in nb.prange(leaves.size):
             leaf = leaves[li]
-            lo = node_start[leaf]
-            hi = lo + node_count[leaf]
             m, centre, rel_x, rel_y, rel_z, index = leaf_candidates(
                 dim, periodic, box_size, x, h, active, leaf, li, offsets, nodes, node_start, node_count, bbox_min,
                 bbox_max, True)
             if m < 0:
                 continue
-            r2_buf = np.empty(m)
-            within = np.empty(m, dtype=np.int64)
-            h2_buf, hinv_buf, hpow_buf = _support_buffers(dim, h, index, m)
-            for i in range(lo, hi):
-                if not active[i]:
+            scratch = np.empty(m)
+            keep = np.empty(m, dtype=np.int64)
+            group_index = np.empty(m, dtype=np.int64)
+            table = np.zeros((_GSTATE + n_state, m))
+            terms = np.zeros((_FORCE_TERMS, m))
+            for lo in range(node_start[leaf], node_start[leaf] + node_count[leaf], GROUP_SIZE):
+                hi = min(lo + GROUP_SIZE, node_start[leaf] + node_count[leaf])
+                mg = _force_group_table(dim, n_state, use_conductivity, x, h, active, centre, lo, hi, rel_x, rel_y,
+                                        rel_z, index, m, scratch, keep, group_index, mass, u, v, soundspeed, rho,
+                                        alpha_visc, balsara, alpha_cond, pressure, state, table)
+                if mg < 0:
                     continue
-                h_i = h[i]
-                hi_inv = 1.0 / h_i
-                hi_d2 = hi_inv ** (dim + 2)
-                state_i = to_fixed_tuple(state[i], n_state)
-                c_i = soundspeed[i]
-                ax = 0.0
-                ay = 0.0
-                az = 0.0
-                dudt = 0.0
-                vsig_max = 2.0 * c_i  # theory.md §4.4
-                xi0 = x[i, 0] - centre[0]
-                xi1 = x[i, 1] - centre[1]
-                xi2 = x[i, 2] - centre[2]
-                fill_distances(dim, xi0, xi1, xi2, rel_x, rel_y, rel_z, m, r2_buf)
-                count = compact_within_either(r2_buf, h2_buf, m, h_i * h_i, within)
-                for t in range(count):
-                    k = within[t]
-                    r2 = r2_buf[k]
-                    j = index[k]
-                    if j == i or r2 == 0.0:
-                        continue  # self or coincident: zero kernel gradient
-                    dx0, dx1, dx2 = _separation(dim, xi0, xi1, xi2, rel_x, rel_y, rel_z, k)
-                    r = math.sqrt(r2)
-                    # grad_i W(H) = dx * g with g = w'(q) / (q H^(D+2))
-                    g_i = kernel_dw_over_q(kid, dim, r * hi_inv) * hi_d2
-                    g_j = kernel_dw_over_q(kid, dim, r * hinv_buf[k]) * hpow_buf[k]
-                    m_j = mass[j]
-                    coef_a, coef_b = schemes.force_pair(scheme_key, state_i, to_fixed_tuple(state[j], n_state),
-                                                        mass[i], m_j, u[i], u[j], gamma, params)
-                    vx = v[i, 0] - v[j, 0]
-                    vy = v[i, 1] - v[j, 1]
-                    vz = v[i, 2] - v[j, 2]
-                    vdotr = vx * dx0 + vy * dx1 + vz * dx2
-                    g_bar = 0.5 * (g_i + g_j)
-                    w_ij = vdotr * (1.0 / r)
-                    c_j = soundspeed[j]
-                    visc = viscosity_pair(w_ij, c_i, c_j, rho[i], rho[j], alpha_visc[i], alpha_visc[j],
-                                          balsara[i], balsara[j], beta)
-                    scalar = m_j * (coef_a * g_i + coef_b * g_j + visc * g_bar)
-                    ax -= scalar * dx0
-                    ay -= scalar * dx1
-                    az -= scalar * dx2
-                    dudt += m_j * (coef_a * g_i + 0.5 * visc * g_bar) * vdotr
-                    if use_conductivity:
-                        # theory.md §5: r_hat . grad_bar W = g_bar r
-                        dudt += m_j * conductivity_pair(alpha_cond[i], alpha_cond[j], pressure[i], pressure[j],
-                                                        rho[i], rho[j], u[i], u[j], cond_prefactor) * g_bar * r
-                    vs = c_i + c_j - beta * min(w_ij, 0.0)
-                    if vs > vsig_max:
-                        vsig_max = vs
-                acceleration[i, 0] = ax
-                acceleration[i, 1] = ay
-                acceleration[i, 2] = az
-                du_dt[i] = dudt
-                signal_velocity[i] = vsig_max
+                for i in range(lo, hi):
+                    if not active[i]:
+                        continue
+                    h_i = h[i]
+                    h2_i = h_i * h_i
+                    hi_inv = 1.0 / h_i
+                    hi_d2 = hi_inv ** (dim + 2)
+                    state_i = to_fixed_tuple(state[i], n_state)
+                    c_i = soundspeed[i]
+                    m_i, u_i, rho_i, p_i = mass[i], u[i], rho[i], pressure[i]
+                    av_i, bal_i, ac_i = alpha_visc[i], balsara[i], alpha_cond[i]
+                    vi0, vi1, vi2 = v[i, 0], v[i, 1], v[i, 2]
+                    xi0 = x[i, 0] - centre[0]
+                    xi1 = x[i, 1] - centre[1]
+                    xi2 = x[i, 2] - centre[2]
+                    fill_distances(dim, xi0, xi1, xi2, table[_GX], table[_GX + 1], table[_GX + 2], mg, table[_GR2])
+                    for s in range(mg):  # the pair terms: branch-free, vectorisable
+                        r2 = table[_GR2, s]
+                        # pairs: 0 < r < max(H_i, H_j); a particle itself (or one at the same place)
+                        # has a zero kernel gradient
+                        pair = (r2 < max(h2_i, table[_GH2, s])) & (r2 > 0.0)
+                        dx0 = xi0 - table[_GX, s]
+                        dx1 = xi1 - table[_GX + 1, s] if dim > 1 else 0.0
+                        dx2 = xi2 - table[_GX + 2, s] if dim > 2 else 0.0
+                        r = math.sqrt(r2)
+                        # grad_i W(H) = dx * g with g = w'(q) / (q H^(D+2))
+                        g_i = kernel_dw_over_q(kid, dim, r * hi_inv) * hi_d2
+                        g_j = kernel_dw_over_q(kid, dim, r * table[_GHINV, s]) * table[_GHPOW, s]
+                        m_j = table[_GMASS, s]
+                        u_j = table[_GU, s]
+                        coef_a, coef_b = schemes.force_pair(scheme_key, state_i,
+                                                            _column_tuple(table, _GSTATE, s, n_state),
+                                                            m_i, m_j, u_i, u_j, gamma, params)
+                        vx = vi0 - table[_GV, s]
+                        vy = vi1 - table[_GV + 1, s]
+                        vz = vi2 - table[_GV + 2, s]
+                        vdotr = vx * dx0 + vy * dx1 + vz * dx2
+                        g_bar = 0.5 * (g_i + g_j)
+                        w_ij = vdotr * (1.0 / r)
+                        c_j = table[_GC, s]
+                        rho_j = table[_GRHO, s]
+                        visc = viscosity_pair(w_ij, c_i, c_j, rho_i, rho_j, av_i, table[_GALPHA, s],
+                                              bal_i, table[_GBALSARA, s], beta)
+                        scalar = m_j * (coef_a * g_i + coef_b * g_j + visc * g_bar)
+                        terms[0, s] = scalar * dx0 if pair else 0.0
+                        terms[1, s] = scalar * dx1 if pair else 0.0
+                        terms[2, s] = scalar * dx2 if pair else 0.0
+                        terms[3, s] = m_j * (coef_a * g_i + 0.5 * visc * g_bar) * vdotr if pair else 0.0
+                        if use_conductivity:
+                            # theory.md §5: r_hat . grad_bar W = g_bar r
+                            cond = m_j * conductivity_pair(ac_i, table[_GALPHA_COND, s], p_i, table[_GP, s], rho_i,
+                                                           rho_j, u_i, u_j, cond_prefactor) * g_bar * r
+                            terms[4, s] = cond if pair else 0.0
+                        terms[5, s] = c_i + c_j - beta * min(w_ij, 0.0) if pair else 0.0
+                    ax = 0.0
+                    ay = 0.0
+                    az = 0.0
+                    dudt = 0.0
+                    vsig_max = 2.0 * c_i  # theory.md §4.4
+                    for s in range(mg):  # the sums, in candidate order
+                        ax -= terms[0, s]
+                        ay -= terms[1, s]
+                        az -= terms[2, s]
+                        dudt += terms[3, s]
+                        if use_conductivity:
+                            dudt += terms[4, s]
+                        vsig_max = max(vsig_max, terms[5, s])
+                    acceleration[i, 0] = ax
+                    acceleration[i, 1] = ay
+                    acceleration[i, 2] = az
+                    du_dt[i] = dudt
+                    signal_velocity[i] = vsig_max
 
     return force_loop
 

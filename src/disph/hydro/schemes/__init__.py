@@ -22,7 +22,8 @@ Inlined numba functions (``@nb.njit(inline="always", cache=True)``), fixed signa
     the particle's pressure, the density the scheme evolves with and its force
     state (a tuple of ``len(STATE)`` floats); ``local`` is a :class:`DensityLocal`;
     ``force_pair(state_i, state_j, mass_i, mass_j, u_i, u_j, gamma, params) -> (A_ij, B_ij)``:
-    coefficients of the generic equations (theory.md §2–§3)
+    coefficients of the generic equations (theory.md §2–§3), plain arithmetic (the force pass
+    evaluates it for non-pair candidates too and discards those values):
     dv_i/dt = -sum_j m_j [A_ij grad_i W(H_i) + B_ij grad_i W(H_j)] + AV,
     du_i/dt =  sum_j m_j A_ij v_ij . grad_i W(H_i) + AV + AC;
     ``predict_state(state, density, u, density_ratio, energy_ratio, gamma, params)
