@@ -180,7 +180,9 @@ def _sod(scheme: str, with_h: bool, fast: bool, max_steps: int | None) -> dict:
 def _summary(sim, wall: float, accuracy: dict) -> dict:
     e0, e1 = sim.history[0].total_energy, sim.history[-1].total_energy
     updates = sum(r.active_gas + r.active_dm for r in sim.history[1:])
-    return {"wall_s": wall, "steps": sim.step_count, "particles": len(sim.gas) + (len(sim.dm) if sim.dm else 0),
+    particles = len(sim.gas) + (len(sim.dm) if sim.dm else 0)
+    everyone = sum(r.active_gas + r.active_dm == particles for r in sim.history[1:])
+    return {"wall_s": wall, "steps": sim.step_count, "steps_everyone_active": everyone, "particles": particles,
             "updates": updates, "updates_per_s": updates / wall, "energy_error": abs(e1 - e0) / abs(e0), **accuracy}
 
 
@@ -282,11 +284,12 @@ def worker(run: str, fast: bool, max_steps: int | None) -> dict:
             raise SystemExit(f"unknown run {run!r}; choose from {RUNS}")
     phases = dict(sorted(clock.totals.items()))
     phases["python"] = result["wall_s"] - sum(phases.values())
+    usage = resource.getrusage(resource.RUSAGE_SELF)  # CPU time: the firmer figure on a shared machine
     import disph
 
     return {"run": run + ("_fast" if fast else ""), "src": str(Path(disph.__file__).resolve().parents[1]),
             "threads": int(os.environ.get("NUMBA_NUM_THREADS", "0")), **result,
-            "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, "phases_s": phases}
+            "cpu_s": usage.ru_utime + usage.ru_stime, "peak_rss_MB": usage.ru_maxrss / 1024.0, "phases_s": phases}
 
 
 def _load() -> str:
