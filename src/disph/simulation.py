@@ -223,6 +223,10 @@ class Simulation:
                 on_output(self, k)
             self.output_index = k + 1
         targets = [t for _, t in pending if t < t_end - tol] + [t_end]
+        if self.segment is not None and self.segment["t_stop"] < t_end - tol \
+                and min(abs(t - self.segment["t_stop"]) for t in targets) > tol:
+            # a restored run ends the segment it is in first, even if the new schedule lacks that time
+            targets = sorted([*targets, self.segment["t_stop"]])
         for target in targets:
             if target <= self.time + tol:
                 continue
