@@ -65,6 +65,19 @@ def particle_cost(gas: ParticleSet) -> np.ndarray:
     return count / step_ticks(gas.time_bin).astype(np.float64)
 
 
+def dark_matter_cost(dm: ParticleSet, gas: ParticleSet, comm: SerialCommunicator) -> np.ndarray:
+    """Work per tick of each collisionless particle: the mean per-step weight of the gas on all
+    ranks (its neighbour count; 1 before any density pass) per tick of the particle's step.
+
+    An estimate, not a measurement: a dark-matter particle's gravity walk is taken to cost what
+    an average gas particle's hydro passes cost (both are a list of a few hundred terms in the
+    Santa Barbara run); it only moves the splitters, never a result."""
+    count = np.maximum(gas.neighbour_count.astype(np.float64), 1.0)
+    totals = comm.allreduce(np.array([float(count.sum()), float(len(gas))]))
+    mean = totals[0] / totals[1] if totals[1] > 0 else 1.0
+    return mean / step_ticks(dm.time_bin).astype(np.float64)
+
+
 def weighted_splitters(keys: np.ndarray, weights: np.ndarray, comm: SerialCommunicator) -> np.ndarray:
     """R - 1 keys s_r, the smallest with (global weight of keys < s_r) >= (r + 1) / R of the total."""
     order = np.argsort(keys, kind="stable")
@@ -113,21 +126,29 @@ class Decomposition:
         mean = float(self.comm.allreduce(local, "sum")[0]) / self.comm.size
         return top / mean - 1.0 if mean > 0 else 0.0
 
-    def update(self, gas: ParticleSet, force: bool = False) -> float:
-        """Re-balance if needed (or ``force``), then move every particle to the rank owning its
-        key.  Returns the imbalance measured before (collective)."""
+    def update(self, gas: ParticleSet, force: bool = False, dm: ParticleSet | None = None) -> float:
+        """Re-balance if needed (or ``force``), then move every particle (gas, and ``dm`` when
+        given: one key range per rank for both) to the rank owning its key.  Returns the
+        imbalance measured before (collective)."""
         cost = particle_cost(gas)
+        if dm is not None:
+            cost = np.concatenate([cost, dark_matter_cost(dm, gas, self.comm)])
         imbalance = self.imbalance(cost)
         self.history.append(imbalance)
         if self.comm.size == 1:
             return imbalance
         rebalance = force or self.splitters is None or imbalance > self.threshold
+        positions = gas.positions if dm is None else np.concatenate([gas.positions, dm.positions])
         if rebalance:
             # the key frame is fixed at each re-balance (particles leaving it clamp to its faces)
-            self.frame = global_key_frame(gas.positions, self.dim, self.periodic, self.box_size, self.comm)
-        keys = morton_keys(gas.positions, self.dim, *self.frame)
+            self.frame = global_key_frame(positions, self.dim, self.periodic, self.box_size, self.comm)
+        keys = morton_keys(positions, self.dim, *self.frame)
         if rebalance:
             self.splitters = weighted_splitters(keys, cost, self.comm)
             self.rebalances += 1
-        migrate(gas, self.owner(keys), self.comm)
+        owner = self.owner(keys)
+        n_gas = len(gas)
+        migrate(gas, owner[:n_gas], self.comm)
+        if dm is not None:
+            migrate(dm, owner[n_gas:], self.comm)
         return imbalance

@@ -1,14 +1,19 @@
-"""The run loop across ranks (hydro only for now): one timeline for all ranks.
+"""The run loop across ranks (gas, and dark matter with gravity): one timeline for all ranks.
 
 :class:`DistributedSimulation` is a :class:`~disph.simulation.Simulation` whose gas is this
 rank's share.  It keeps the single-process integrator, step selection and limiter and
 replaces what must see every rank:
 
 * the hydro solver (:class:`~disph.parallel.hydro.DistributedHydroSolver`: ghosts);
-* the next sync time: the global minimum over ranks of the particles' step ends, so every
-  rank takes the same steps; one global step in non-individual mode (global minimum);
-* the decomposition: after each drift, particles move to the rank owning their Morton key,
-  and the key ranges are re-balanced by cost when the imbalance passes the threshold;
+* gravity (:class:`~disph.parallel.gravity.DistributedTreeGravity`: a locally essential tree),
+  for the targets the one-process loop picks: the particles ending a gravity step (with FAST
+  the gas's gravity steps are separate from its hydro steps, theory.md §7.5);
+* the next sync time: the global minimum over ranks of the particles' step ends (both
+  species), so every rank takes the same steps; one global step in non-individual mode
+  (global minimum, over both species as in one process);
+* the decomposition: after each drift, gas and dark matter move to the rank owning their
+  Morton key (one key range per rank for both), and the key ranges are re-balanced by cost
+  when the imbalance passes the threshold;
 * diagnostics (energies, active counts) summed over ranks.
 
 The segment loop is the single-process one; this class overrides its hooks for the next
@@ -22,10 +27,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..gravity import TreeGravity
 from ..simulation import Simulation, StepRecord
 from ..timestepping.timeline import step_ticks
 from .comm import SerialCommunicator, world
 from .domain import Decomposition
+from .gravity import DistributedTreeGravity
 from .hydro import DistributedHydroSolver, agree_on_failure
 
 
@@ -57,30 +64,52 @@ def check_unique_ids(ids: np.ndarray, comm: SerialCommunicator, what: str = "gas
 
 @dataclass
 class DistributedSimulation(Simulation):
-    """A hydro-only :class:`~disph.simulation.Simulation` over all ranks of ``comm``; ``gas``
-    holds this rank's particles (any split: the first step re-distributes them)."""
+    """A :class:`~disph.simulation.Simulation` over all ranks of ``comm``; ``gas`` and ``dm``
+    hold this rank's particles (any split: the first step re-distributes them; a rank without
+    dark matter passes an empty set when others have some).  ``gravity``: a
+    :class:`~disph.gravity.TreeGravity` (its settings are used across ranks) or None."""
 
     comm: SerialCommunicator = field(default_factory=world)
 
     def __post_init__(self):
-        if self.gravity is not None or self.dm is not None:
-            raise NotImplementedError("gravity and dark matter are not distributed across ranks yet: "
-                                      "run them in one process")
+        if self.gravity is not None:
+            if not isinstance(self.gravity, TreeGravity):
+                raise TypeError(f"gravity across ranks needs a TreeGravity, got {type(self.gravity).__name__}")
+            self.gravity = DistributedTreeGravity(self.gravity, self.comm)
         self.solver = DistributedHydroSolver(self.hydro, self.comm)
         self.decomposition = Decomposition(self.comm, self.hydro.dim, self.hydro.periodic, self.hydro.box_size)
         self._initialised = False
 
+    def _gravity_settings(self):
+        return None if self.gravity is None else self.gravity.settings
+
     def initialise(self) -> None:
         """Check parameters and IDs, distribute by Morton key, then forces at the start time (collective)."""
-        check_same_parameters(self.comm, self.hydro, self.timestep, self.time)
+        check_same_parameters(self.comm, self.hydro, self.timestep, self.time, self._gravity_settings(),
+                              self.dm is None)
         self.total_gas = check_unique_ids(self.gas.ids, self.comm)
         if self.total_gas == 0:
             raise ValueError("the run has no gas particles")
+        self.total_dm = check_unique_ids(self.dm.ids, self.comm, "dark-matter") if self.dm is not None else 0
+        if self.dm is not None and self.gravity is None:
+            raise ValueError("dark matter needs gravity: give the run a TreeGravity")
         self.solver.validate(self.gas)
-        self.decomposition.update(self.gas, force=True)
-        self.solver.compute(self.gas, None, validate=False, time=self.time)
+        self.decomposition.update(self.gas, force=True, dm=self.dm)
+        self._compute_forces(None, None)
         self._initialised = True
-        self.history.append(self._record(0.0, 0.0, len(self.gas), 0))
+        self.history.append(self._record(0.0, 0.0, len(self.gas), len(self.dm) if self.dm is not None else 0))
+
+    def _choose_bins(self, ti_now, tick, top_bin, active):
+        woken = super()._choose_bins(ti_now, tick, top_bin, active)
+        if not self.timestep.individual and self.dm is not None and not self._fast:
+            # one global step for both species, the smallest on any rank (a rank may lack one species)
+            gas, dm = self.gas, self.dm
+            local = min([int(b.min()) for b in (gas.time_bin[active.gas_index], dm.time_bin[active.dm_index])
+                         if b.size] or [np.iinfo(np.int64).max])
+            common = self.comm.allreduce(np.array([local], dtype=np.int64), "min")[0]
+            gas.time_bin[active.gas_index] = common
+            dm.time_bin[active.dm_index] = common
+        return woken
 
     def _new_bins(self, species, index, is_gas, part, tick, top_bin, ti_now, old_bins):
         bins = super()._new_bins(species, index, is_gas, part, tick, top_bin, ti_now, old_bins)
@@ -91,14 +120,16 @@ class DistributedSimulation(Simulation):
 
     def _next_tick(self) -> int:
         """The next sync point: the global minimum over ranks of the particles' step ends (collective)."""
-        gas = self.gas
-        local = (gas.ti_begin + step_ticks(gas.time_bin)).min() if len(gas) else np.iinfo(np.int64).max
+        local = np.iinfo(np.int64).max
+        for s in (self.gas, self.dm):
+            if s is not None and len(s):
+                local = min(local, int((s.ti_begin + step_ticks(s.time_bin)).min()))
         return int(self.comm.allreduce(np.array([local], dtype=np.int64), "min")[0])
 
     def _drift_to(self, t_new: float) -> None:
-        """Drift this rank's gas, then move particles to the ranks owning their keys (collective)."""
+        """Drift this rank's particles, then move them to the ranks owning their keys (collective)."""
         super()._drift_to(t_new)
-        self.decomposition.update(self.gas)
+        self.decomposition.update(self.gas, dm=self.dm)
 
     def energies(self) -> tuple[float, float, float]:
         """(kinetic, thermal, potential) energy summed over ranks (collective)."""
@@ -106,6 +137,6 @@ class DistributedSimulation(Simulation):
 
     def _record(self, dt: float, wall: float, n_gas: int, n_dm: int) -> StepRecord:
         kin, therm, pot = self.energies()
-        n_gas = int(self.comm.allreduce(np.array([n_gas], dtype=np.int64))[0])
+        n_gas, n_dm = (int(n) for n in self.comm.allreduce(np.array([n_gas, n_dm], dtype=np.int64)))
         wall = float(self.comm.allreduce(np.array([wall]), "max")[0])
-        return StepRecord(self.step_count, self.time, dt, kin, therm, pot, wall, n_gas, 0)
+        return StepRecord(self.step_count, self.time, dt, kin, therm, pot, wall, n_gas, n_dm)
