@@ -23,6 +23,8 @@ import numpy as np
 
 from .analysis import GasParticles, ParticleSpecies, Snapshot, find_cluster
 from .cosmological_run import SantaBarbaraConfig, initial_conditions_for, santa_barbara_plan, simulation_from_ics
+from .cosmology import redshift_of_time
+from .ics.santa_barbara import SB_DEFAULTS
 from .parallel import DistributedSimulation, world
 from .parallel.comm import SerialCommunicator
 from .parallel.rows import pack_rows, send_rows, subset, unpack_rows
@@ -49,12 +51,14 @@ def santa_barbara_ranks(config: SantaBarbaraConfig, comm: SerialCommunicator | N
 
 def run_santa_barbara_ranks(config: SantaBarbaraConfig, comm: SerialCommunicator | None = None,
                             on_snapshot: Callable[[DistributedSimulation, int], None] | None = None,
-                            max_steps: int | None = None) -> DistributedSimulation:
+                            max_steps: int | None = None,
+                            on_step: Callable[[DistributedSimulation], None] | None = None) -> DistributedSimulation:
     """Run one Santa Barbara simulation across the ranks of ``comm`` (default: MPI's world) to
     ``config.z_end`` (collective).  At every synchronisation point of the one-process plan
     (:func:`~disph.cosmological_run.santa_barbara_plan`) the softenings follow the schedule;
     at the k-th output redshift ``on_snapshot(sim, k)`` is called on every rank (the writer
-    gathers or writes collectively).  Returns this rank's simulation."""
+    gathers or writes collectively); ``on_step(sim)`` after every step.  Returns this rank's
+    simulation."""
     sim, config = santa_barbara_ranks(config, comm)
     plan = santa_barbara_plan(config)
     times = sorted(set(float(t) for t in plan.output_times) | set(float(t) for t in plan.sync_times))
@@ -66,12 +70,14 @@ def run_santa_barbara_ranks(config: SantaBarbaraConfig, comm: SerialCommunicator
         if k is not None and on_snapshot is not None:
             on_snapshot(s, k)
 
-    sim.run(plan.t_end, times, on_output=on_output, max_steps=max_steps)
+    sim.run(plan.t_end, times, on_output=on_output, on_step=on_step, max_steps=max_steps)
     return sim
 
 
-def gather_by_id(species, fields, comm: SerialCommunicator) -> dict[str, np.ndarray] | None:
-    """Rank 0: ``fields`` of every rank's particles of one species, sorted by ID (None elsewhere)."""
+def gather_by_id(species, fields, comm: SerialCommunicator | None = None) -> dict[str, np.ndarray] | None:
+    """Rank 0: ``fields`` of every rank's particles of one species, sorted by ID (None elsewhere;
+    without ``comm``, this process's particles)."""
+    comm = SerialCommunicator() if comm is None else comm
     rows = pack_rows(species, np.arange(len(species)), fields)
     gathered = send_rows(comm, rows, np.zeros(len(rows), dtype=np.int64))
     if comm.rank != 0:
@@ -114,6 +120,11 @@ def _write_result(path: str, sim: DistributedSimulation, comm: SerialCommunicato
     os.replace(tmp, path)
 
 
+def plan_redshift(t: float) -> float:
+    """The redshift of cosmic time ``t`` (run units) in the Santa Barbara cosmology."""
+    return max(0.0, float(redshift_of_time(t, SB_DEFAULTS.h)))
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--grid-size", type=int, default=16)
@@ -125,6 +136,7 @@ def main(argv=None) -> int:
     parser.add_argument("--max-steps", type=int, default=None)
     parser.add_argument("--check-redshifts", type=float, nargs="*", default=[],
                         help="further output redshifts at which the IDs are checked across ranks")
+    parser.add_argument("--progress", action="store_true", help="rank 0 reports every 100th step")
     parser.add_argument("--out", required=True, help="result file (.npz), written by rank 0")
     args = parser.parse_args(argv)
     comm = world()
@@ -140,7 +152,12 @@ def main(argv=None) -> int:
                 raise RuntimeError(f"snapshot {k}: {counts} gas and DM particles, {checked[0]} at the first")
             checked.append(counts)
 
-        sim = run_santa_barbara_ranks(config, comm, on_snapshot=check_ids, max_steps=args.max_steps)
+        def progress(s: DistributedSimulation) -> None:
+            if comm.rank == 0 and s.step_count % 100 == 0:
+                print(f"step {s.step_count}: z = {plan_redshift(s.time):.3f}", file=sys.stderr, flush=True)
+
+        sim = run_santa_barbara_ranks(config, comm, on_snapshot=check_ids, max_steps=args.max_steps,
+                                      on_step=progress if args.progress else None)
         _write_result(args.out, sim, comm, len(checked))
     except Exception:  # noqa: BLE001 (any failure must stop every rank, never leave one waiting)
         print(f"rank {comm.rank}: {traceback.format_exc()}", file=sys.stderr, flush=True)

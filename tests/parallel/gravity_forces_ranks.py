@@ -1,7 +1,7 @@
 """Run by tests/parallel/test_gravity_ranks.py under ``mpirun -n R``: the same particles on
-every rank, each keeping every R-th one; Morton domains; gravity of every particle ("all") or
-of every third gas particle and all DM ("block") with the locally essential tree; rank 0 saves
-the results sorted by ID (``.npz``)."""
+every rank, each keeping every R-th one; Morton domains; gravity of every particle ("all"), of
+every third gas particle and all DM ("block") or of rank 0's particles only ("rank0") with the
+locally essential tree; rank 0 saves the results sorted by ID (``.npz``)."""
 
 import sys
 
@@ -36,7 +36,11 @@ def main(out: str, targets: str) -> None:
     gas, dm = (subset(s, np.flatnonzero(np.arange(len(s)) % comm.size == comm.rank)) for s in clustered_particles())
     Decomposition(comm, 3, False, None).update(gas, force=True, dm=dm)
     gravity = DistributedTreeGravity(TreeGravity(G=1.0), comm)
-    gravity.compute(gas, dm, (gas.ids % 3 == 0) if targets == "block" else None, None)
+    if targets == "rank0":  # every particle of rank 0, none elsewhere: a rank without targets
+        mine = comm.rank == 0
+        gravity.compute(gas, dm, np.full(len(gas), mine), np.full(len(dm), mine))
+    else:
+        gravity.compute(gas, dm, (gas.ids % 3 == 0) if targets == "block" else None, None)
     fields = ("ids", "acceleration_gravity", "potential")
     results = [gather_by_id(s, fields, comm) for s in (gas, dm)]
     received = comm.allreduce(np.eye(comm.size)[comm.rank] * np.array(gravity.exchanged[-1]).sum())

@@ -50,7 +50,7 @@ def one_process_forces():
     return np.concatenate([gas.ids, dm.ids]), direct_accelerations(x, m, eps, G=1.0), trees
 
 
-@pytest.mark.parametrize("targets", ["all", "block"])
+@pytest.mark.parametrize("targets", ["all", "block", "rank0"])
 def test_two_ranks_are_as_accurate_as_one_process(one_process_forces, tmp_path, targets):
     """2 ranks against direct summation and the one-process tree (3000 particles, theta = 0.5).
 
@@ -72,11 +72,17 @@ def test_two_ranks_are_as_accurate_as_one_process(one_process_forces, tmp_path, 
     assert done.returncode == 0, done.stdout + done.stderr
     r = np.load(out)
     assert np.array_equal(np.concatenate([r["gas_ids"], r["dm_ids"]]), ids)  # every particle, once
-    assert np.all(r["counts"] > 0) and np.all(r["received"] > 0)  # both ranks hold particles and imported some
+    assert np.all(r["counts"] > 0)  # both ranks hold particles and imported the other's mass near their targets
+    assert np.all(r["received"] > 0) if targets != "rank0" else (r["received"][0] > 0 and r["received"][1] == 0)
     acc = np.vstack([r["gas_acceleration_gravity"], r["dm_acceleration_gravity"]])
     pot = np.concatenate([r["gas_potential"], r["dm_potential"]])
-    active = np.concatenate([r["gas_ids"] % 3 == 0, np.ones(len(r["dm_ids"]), dtype=bool)]) if targets == "block" \
-        else np.ones(len(ids), dtype=bool)
+    if targets == "block":
+        active = np.concatenate([r["gas_ids"] % 3 == 0, np.ones(len(r["dm_ids"]), dtype=bool)])
+    elif targets == "rank0":  # rank 1 had no targets (and still took part in every exchange)
+        active = np.any(acc != 0.0, axis=1)
+        assert active.sum() == r["counts"][0]
+    else:
+        active = np.ones(len(ids), dtype=bool)
     assert np.all(acc[~active] == 0.0) and np.all(pot[~active] == 0.0)  # only the targets were set
 
     def errors(a, p):

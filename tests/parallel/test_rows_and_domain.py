@@ -74,6 +74,11 @@ def test_positions_of_names_a_missing_particle():
         positions_of(ids, np.array([4]))
 
 
+class DirectGravity:
+    def compute(self, gas, dm, gas_active=None, dm_active=None):
+        raise AssertionError("never called")
+
+
 def test_what_is_not_distributed_yet_says_so():
     from disph.hydro.engine import HydroConfig
     from disph.parallel.hydro import DistributedHydroSolver
@@ -82,8 +87,10 @@ def test_what_is_not_distributed_yet_says_so():
 
     gas = _gas()
     config = HydroConfig(periodic=True, box_size=(1.0, 1.0, 1.0))
-    with pytest.raises(NotImplementedError, match="gravity and dark matter"):
-        DistributedSimulation(gas, config, dm=make_dark_matter(np.zeros((1, 3)), np.zeros((1, 3)), 1.0, 0.1),
-                              comm=SerialCommunicator())
+    dm = make_dark_matter(np.zeros((1, 3)), np.zeros((1, 3)), 1.0, 0.1)
+    with pytest.raises(ValueError, match="dark matter needs gravity"):
+        DistributedSimulation(gas, config, dm=dm, comm=SerialCommunicator())
+    with pytest.raises(TypeError, match="needs a TreeGravity, got DirectGravity"):
+        DistributedSimulation(gas, config, dm=dm, gravity=DirectGravity(), comm=SerialCommunicator())
     with pytest.raises(NotImplementedError, match="checkpoint"):
         DistributedHydroSolver(config, SerialCommunicator()).restore_lists(gas)

@@ -157,11 +157,10 @@ class DistributedTreeGravity:
             return  # no rank has a target
         received_particles, received_cells = self._exchange(positions, masses, softening, boxes)
         self.exchanged.append((len(received_particles), len(received_cells)))
-        if targets.size == 0:
-            return
-        acc, pot = None, None
+        acc, pot = np.zeros((0, 3)), np.zeros(0)
         try:
-            acc, pot = self._walk(positions, masses, softening, targets, received_particles, received_cells)
+            if targets.size:  # a rank without targets still joins the collective check below
+                acc, pot = self._walk(positions, masses, softening, targets, received_particles, received_cells)
         except (ValueError, FloatingPointError) as exc:
             error = type(exc)(f"{exc} (rank {self.comm.rank})")
         agree_on_failure(self.comm, error)

@@ -72,6 +72,8 @@ class DistributedSimulation(Simulation):
     comm: SerialCommunicator = field(default_factory=world)
 
     def __post_init__(self):
+        if self.dm is not None and self.gravity is None:
+            raise ValueError("dark matter needs gravity: give the run a TreeGravity")
         if self.gravity is not None:
             if not isinstance(self.gravity, TreeGravity):
                 raise TypeError(f"gravity across ranks needs a TreeGravity, got {type(self.gravity).__name__}")
@@ -91,8 +93,6 @@ class DistributedSimulation(Simulation):
         if self.total_gas == 0:
             raise ValueError("the run has no gas particles")
         self.total_dm = check_unique_ids(self.dm.ids, self.comm, "dark-matter") if self.dm is not None else 0
-        if self.dm is not None and self.gravity is None:
-            raise ValueError("dark matter needs gravity: give the run a TreeGravity")
         self.solver.validate(self.gas)
         self.decomposition.update(self.gas, force=True, dm=self.dm)
         self._compute_forces(None, None)
