@@ -8,9 +8,11 @@
     disph warmup                    compile (and cache) every numba kernel ahead of time
     disph ics santa-barbara -o f    Santa Barbara initial conditions
     disph santa-barbara --ics FILE  the main job from an IC file (disph, GADGET binary/HDF5, SWIFT)
+    mpirun -n R disph run ...       `run` and `santa-barbara` across R MPI ranks (the [mpi] extra)
 
 Exit status: 0 done, 1 nothing could be analysed, 2 bad input (one line on stderr),
-128 + N stopped by signal N after writing a checkpoint.
+128 + N stopped by signal N after writing a checkpoint.  Across MPI ranks an error on any rank
+prints that rank's message and stops every rank (MPI_Abort, status 2).
 """
 
 from __future__ import annotations
@@ -20,6 +22,9 @@ import dataclasses
 import sys
 import time
 from pathlib import Path
+
+MPI_COMMANDS = ("run", "santa-barbara")
+"""The commands that run across MPI ranks when ``mpirun`` starts them (:mod:`disph.parallel.launch`)."""
 
 EPILOG = """\
 examples:
@@ -247,28 +252,33 @@ def _cmd_run(args) -> int:
     from .cosmological_run import SantaBarbaraConfig, config_from_run_parameters, run_santa_barbara
     from .driver import checkpoint_kind
 
-    directory, progress = params.output.directory, not args.quiet
+    directory, progress, comm = params.output.directory, not args.quiet, args.comm
     if args.restart and (params.initial_conditions.file is not None or checkpoint_kind(directory) == COSMOLOGICAL):
         # the parameters are the checkpoint's: the IC file need not be named again
-        return _report(lambda: run_santa_barbara(SantaBarbaraConfig(output=directory), progress, restart=True))
+        return _report(lambda: run_santa_barbara(SantaBarbaraConfig(output=directory), progress, restart=True,
+                                                 comm=comm), comm)
     if params.initial_conditions.file is not None:
         config = config_from_run_parameters(params)
-        return _report(lambda: run_santa_barbara(config, progress=progress))
+        return _report(lambda: run_santa_barbara(config, progress=progress, comm=comm), comm)
     from .runner import run_problem
 
-    return _report(lambda: run_problem(params, progress=progress, restart=args.restart))
+    return _report(lambda: run_problem(params, progress=progress, restart=args.restart, comm=comm,
+                                       expect_problem=args.problem if args.restart else None), comm)
 
 
-def _report(start_run) -> int:
-    """Run ``start_run()``; print where it wrote, or the stop and its exit status."""
+def _report(start_run, comm=None) -> int:
+    """Run ``start_run()``; print (on rank 0) where it wrote, or the stop and its exit status."""
     from .interrupts import RunInterrupted
 
+    first = comm is None or comm.rank == 0
     try:
         out = start_run()
     except RunInterrupted as stop:
-        print(f"disph run: {stop}", file=sys.stderr)
+        if first:
+            print(f"disph run: {stop}", file=sys.stderr)
         return stop.exit_status
-    print(f"wrote {out}")
+    if first:
+        print(f"wrote {out}" + (f" ({comm.size} MPI ranks)" if comm is not None else ""))
     return 0
 
 
@@ -362,17 +372,23 @@ def _cmd_santa_barbara(args) -> int:
     from .interrupts import RunInterrupted
 
     configs = _santa_barbara_configs(args)
+    comm = args.comm
+    first = comm is None or comm.rank == 0
     runs = []
     for config in configs:
         source = f"ICs from {config.ics}" if config.ics else f"2 x {config.grid_size}^3 lattice, z = {config.z_start:g}"
-        print(f"== {config.label}: {source} -> z = {config.z_end:g}")
-        if not config.ics:
-            print(f"   {describe_peak(config.peak_overdensity_z0, config.peak_height)}")
+        if first:
+            print(f"== {config.label}: {source} -> z = {config.z_end:g}")
+            if not config.ics:
+                print(f"   {describe_peak(config.peak_overdensity_z0, config.peak_height)}")
         try:
-            runs.append(run_santa_barbara(config, progress=not args.quiet, restart=args.restart))
+            runs.append(run_santa_barbara(config, progress=not args.quiet, restart=args.restart, comm=comm))
         except RunInterrupted as stop:
-            print(f"disph santa-barbara: {config.label}: {stop}", file=sys.stderr)
+            if first:
+                print(f"disph santa-barbara: {config.label}: {stop}", file=sys.stderr)
             return stop.exit_status
+    if not first:
+        return 0  # the comparison reads the snapshots rank 0 wrote
     if not args.no_analysis:
         from .analysis.report import analyze_runs
 
@@ -435,10 +451,21 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     handlers = {"run": _cmd_run, "demo": _cmd_demo, "warmup": _cmd_warmup, "ics": _cmd_ics,
                 "santa-barbara": _cmd_santa_barbara, "analyze": _cmd_analyze}
+    args.comm = None
     try:
+        if args.command in MPI_COMMANDS:
+            from .parallel.launch import run_communicator
+
+            args.comm = run_communicator()
         return handlers[args.command](args)
-    except (ValueError, OSError) as err:  # bad input: one line, no traceback
-        message = " ".join(str(err).split())
+    except Exception as err:
+        if args.comm is not None:  # several ranks: never leave the others waiting
+            from .parallel.launch import abort_on_error
+
+            abort_on_error(args.comm, args.command, err)
+        if not isinstance(err, (ValueError, OSError)):
+            raise
+        message = " ".join(str(err).split())  # bad input: one line, no traceback
         print(f"disph {args.command}: error: {message}", file=sys.stderr)
         return 2
 

@@ -15,7 +15,7 @@ import numpy as np
 from . import cosmology, thermo
 from .config import PARAMETER_SPECS, check_table, schema_dataclass
 from .constants import DEFAULT_H
-from .driver import RunPlan, resume, run
+from .driver import RunPlan, in_id_order, resume, run
 from .gravity.solver import TreeGravity
 from .hydro.conductivity import ConductivityParams
 from .hydro.engine import HydroConfig
@@ -30,6 +30,7 @@ from .ics.santa_barbara import (
 )
 from .io.snapshot import write_snapshot
 from .neighbours import DEFAULT_NEIGHBOURS, NeighbourSettings
+from .parallel.launch import distribute
 from .particles import make_dark_matter, make_gas
 from .simulation import Simulation, TimeSettings
 from .units import ASTRO_UNITS, MYR_PER_TIME_UNIT
@@ -230,8 +231,9 @@ def santa_barbara_plan(config: SantaBarbaraConfig) -> RunPlan:
 
     def write(s: Simulation, path: Path) -> None:
         z = redshift(s.time)
-        write_snapshot(path, time=s.time, redshift=z, scale_factor=1.0 / (1.0 + z), gas=_gas_fields(s, h, z),
-                       dm=_dm_fields(s), units=ASTRO_UNITS, cosmology=cosmo, parameters=flat_parameters,
+        gas, dm = in_id_order(_gas_fields(s, h, z)), in_id_order(_dm_fields(s))
+        write_snapshot(path, time=s.time, redshift=z, scale_factor=1.0 / (1.0 + z), gas=gas, dm=dm,
+                       units=ASTRO_UNITS, cosmology=cosmo, parameters=flat_parameters,
                        scheme_name=config.label)
 
     return RunPlan(
@@ -243,9 +245,10 @@ def santa_barbara_plan(config: SantaBarbaraConfig) -> RunPlan:
     )
 
 
-def restored_run(output) -> tuple[Simulation, SantaBarbaraConfig]:
-    """The Simulation and the config stored in the checkpoint of the Santa Barbara run in ``output``."""
-    sim, metadata = resume(output)
+def restored_run(output, comm=None) -> tuple[Simulation, SantaBarbaraConfig]:
+    """The Simulation and the config stored in the checkpoint of the Santa Barbara run in ``output``
+    (with ``comm``, several MPI ranks: this rank's share, see :func:`disph.driver.resume`)."""
+    sim, metadata = resume(output, comm)
     if "kind" not in metadata and "config" in metadata:  # a checkpoint written before the one driver
         metadata = {"kind": RUN_KIND, "parameters": metadata["config"]}
     if metadata.get("kind") != RUN_KIND:
@@ -255,19 +258,23 @@ def restored_run(output) -> tuple[Simulation, SantaBarbaraConfig]:
 
 
 def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart: bool = False,
-                      max_steps: int | None = None) -> Path:
+                      max_steps: int | None = None, comm=None) -> Path:
     """Run (or continue, with ``restart``) one Santa Barbara simulation; returns its output folder.
 
     :func:`disph.driver.run` writes ``snapshot_NNNN.hdf5`` at the output redshifts,
     ``checkpoint.hdf5`` (atomically) after every snapshot, every ``checkpoint_minutes`` of wall
     time and on SIGINT/SIGTERM, and ``run.json`` with the energy budget and timings per step.
     A signal raises :class:`RunInterrupted` once the checkpoint and run.json are written.
+    ``comm``: the MPI communicator of a run over several ranks (every rank makes or reads the same
+    ICs and keeps its share; :func:`disph.parallel.launch.distribute`), None for one process.
     """
     if restart:
-        sim, config = restored_run(config.output)
+        sim, config = restored_run(config.output, comm)
     else:
         ics, config = initial_conditions_for(config)
         sim = simulation_from_ics(ics, config)
+        if comm is not None and comm.size > 1:
+            sim = distribute(sim, comm)
     return run(santa_barbara_plan(config), sim, progress=progress, max_steps=max_steps)
 
 

@@ -14,7 +14,15 @@ optional hook called at every synchronisation point (e.g. the softening schedule
   step history.
 
 A restart (:func:`resume`) reads the checkpoint, whose ``metadata`` holds the run's parameters,
-so the kind can rebuild its plan, and continues to the same result, bit for bit.
+so the kind can rebuild its plan, and continues to the same result, bit for bit.  A checkpoint
+written by another code version is refused (nothing is overwritten).
+
+Across MPI ranks (``sim`` a :class:`~disph.parallel.DistributedSimulation`) the same files are
+written, by rank 0, from every rank's particles gathered in ID order
+(:class:`~disph.parallel.io.RunRanks`): one snapshot file and one checkpoint whatever the number
+of ranks, and a checkpoint restarts on any number of ranks.  Every rank reaches each output and
+checkpoint at the same step (one timeline); a checkpoint due on one rank's clock, or a signal
+received by one rank, is acted on by all at the end of the same step.
 """
 
 from __future__ import annotations
@@ -26,9 +34,12 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from . import __version__
 from .interrupts import RunInterrupted, SignalStop, StopRequest
 from .io.checkpoint import load_checkpoint, load_metadata, save_checkpoint
+from .parallel.io import RunRanks
 from .simulation import Simulation
 
 CHECKPOINT_NAME = "checkpoint.hdf5"
@@ -65,20 +76,49 @@ class RunPlan:
         return Path(self.output) / CHECKPOINT_NAME
 
 
-def resume(output) -> tuple[Simulation, dict]:
-    """The Simulation stored in ``output``/checkpoint.hdf5 and the run's metadata."""
+def in_id_order(fields: dict) -> dict:
+    """The snapshot fields of one species (``particle_ids`` among them) with every row sorted by ID.
+
+    Snapshot writers pass their fields through this, so that a snapshot holds the same rows in
+    the same order whatever the particle order in memory (the tree's, which changes) and
+    whatever the number of MPI ranks that ran it."""
+    order = np.argsort(fields["particle_ids"], kind="stable")
+    if np.all(order == np.arange(order.size)):
+        return fields
+    return {name: np.asarray(values)[order] for name, values in fields.items()}
+
+
+def resume(output, comm=None) -> tuple[Simulation, dict]:
+    """The Simulation stored in ``output``/checkpoint.hdf5 and the run's metadata; with ``comm`` (MPI,
+    several ranks) this rank's share of it as a DistributedSimulation (collective), whatever the
+    number of ranks that wrote it.  Raises ValueError for a checkpoint of another code version."""
     path = Path(output) / CHECKPOINT_NAME
     if not path.exists():
         raise ValueError(f"--restart: no checkpoint {path} (nothing to continue)")
-    return load_checkpoint(path)
+    written_by = load_run_metadata(output).get("code_version")
+    if written_by is not None and written_by != __version__:
+        raise ValueError(f"--restart: {path} was written by disph {written_by}, this is disph {__version__}; "
+                         f"continue it with disph {written_by} (a run continues bit for bit only on the code "
+                         "that started it)")
+    sim, metadata = load_checkpoint(path)
+    if comm is not None and comm.size > 1:
+        from .parallel.launch import distribute
+
+        sim = distribute(sim, comm)
+    return sim, metadata
+
+
+def load_run_metadata(output) -> dict:
+    """The run's metadata (parameters, kind, code version) in ``output``/checkpoint.hdf5, its particles not read."""
+    path = Path(output) / CHECKPOINT_NAME
+    if not path.exists():
+        raise ValueError(f"--restart: no checkpoint {path} (nothing to continue)")
+    return load_metadata(path)
 
 
 def checkpoint_kind(output) -> str | None:
     """The kind of run (the ``kind`` of its metadata) whose checkpoint is in ``output``."""
-    path = Path(output) / CHECKPOINT_NAME
-    if not path.exists():
-        raise ValueError(f"--restart: no checkpoint {path} (nothing to continue)")
-    metadata = load_metadata(path)
+    metadata = load_run_metadata(output)
     return metadata.get("kind", "cosmological" if "config" in metadata else None)
 
 
@@ -130,28 +170,49 @@ def _write_text_atomically(path: Path, text: str) -> None:
 class _Outputs:
     """The output schedule of one run: snapshots and synchronisation points, and the checkpoint cadence."""
 
-    def __init__(self, plan: RunPlan):
+    def __init__(self, plan: RunPlan, ranks: RunRanks):
         self.plan = plan
+        self.ranks = ranks
         self.times = sorted(set(float(t) for t in plan.output_times) | set(float(t) for t in plan.sync_times))
         self.snapshot_index = {float(t): k for k, t in enumerate(plan.output_times)}
         self.metadata = {**plan.metadata, "code_version": __version__}
         self.last_checkpoint = _time.perf_counter()
 
-    def save_checkpoint(self, sim: Simulation) -> None:
-        save_checkpoint(self.plan.checkpoint, sim, self.metadata)
+    def on_writer(self, write: Callable[[], None]) -> None:
+        """``write()`` on the rank that writes files; a failure there raises on every rank (collective)."""
+        error = None
+        if self.ranks.writes_files:
+            try:
+                write()
+            except Exception as exc:  # noqa: BLE001 (raised again, on every rank, just below)
+                error = exc
+        self.ranks.agree(error)
+
+    def _write(self, sim: Simulation, write: Callable[[Simulation], None]) -> Simulation | None:
+        """``write(whole)`` with ``whole`` every rank's particles, on the writing rank (collective).
+        Returns ``whole`` (``sim`` itself in one process; None on the ranks that do not write)."""
+        whole = self.ranks.gathered(sim)
+        self.on_writer(lambda: write(whole))
+        return whole
+
+    def save_checkpoint(self, sim: Simulation) -> Simulation | None:
+        """The checkpoint (collective); returns the gathered run (None on ranks other than the writer)."""
+        whole = self._write(sim, lambda s: save_checkpoint(self.plan.checkpoint, s, self.metadata))
         self.last_checkpoint = _time.perf_counter()
+        return whole
 
     def checkpoint_due(self) -> bool:
-        return _time.perf_counter() - self.last_checkpoint > 60.0 * self.plan.checkpoint_minutes
+        """True on every rank when the wall time since the last checkpoint passed on any rank (collective)."""
+        return self.ranks.any(_time.perf_counter() - self.last_checkpoint > 60.0 * self.plan.checkpoint_minutes)
 
     def on_output(self, sim: Simulation, index: int) -> None:
-        """Called by :meth:`Simulation.run` at every synchronisation point."""
+        """Called by :meth:`Simulation.run` at every synchronisation point (on every rank at the same step)."""
         if self.plan.on_sync is not None:
             self.plan.on_sync(sim)
         k = self.snapshot_index.get(self.times[index])
         if k is None:
             return
-        self.plan.write_snapshot(sim, Path(self.plan.output) / f"snapshot_{k:04d}.hdf5")
+        self._write(sim, lambda s: self.plan.write_snapshot(s, Path(self.plan.output) / f"snapshot_{k:04d}.hdf5"))
         self.save_checkpoint(sim)
 
 
@@ -175,17 +236,22 @@ def run(plan: RunPlan, sim: Simulation, progress: bool = True, max_steps: int | 
     ``max_steps``: stop (with a checkpoint) once the run has taken this many steps in all.
     A signal raises :class:`RunInterrupted` once the checkpoint and run.json are written.
     """
+    ranks = RunRanks(getattr(sim, "comm", None))
+    # one timeline: every rank must stop at the same outputs (else the ranks' collectives part ways)
+    ranks.check_same("run parameters (end time, output times, output folder, parameters)",
+                     (plan.metadata, plan.t_end, list(plan.output_times), list(plan.sync_times), max_steps))
     out = Path(plan.output)
     out.mkdir(parents=True, exist_ok=True)
-    outputs = _Outputs(plan)
-    bar = _progress_bar(plan, sim) if progress else None
+    outputs = _Outputs(plan, ranks)
+    bar = _progress_bar(plan, sim) if progress and ranks.writes_files else None
 
     def on_step(s: Simulation) -> None:
         if bar is not None:
             bar.update(s)
-        if outputs.checkpoint_due() or stop.requested:
+        stopping = ranks.largest(stop.signum or 0) > 0  # a signal to one rank stops them all, at this step
+        if outputs.checkpoint_due() or stopping:
             outputs.save_checkpoint(s)
-        if stop.requested:
+        if stopping:
             raise StopRequest
 
     with SignalStop() as stop:
@@ -198,8 +264,9 @@ def run(plan: RunPlan, sim: Simulation, progress: bool = True, max_steps: int | 
             if bar is not None:
                 bar.close()
         # still under the handler: a signal now waits for these files (a finished run then exits 0)
-        outputs.save_checkpoint(sim)
-        _write_run_json(plan, sim, finished)
-    if stop.requested and not finished:
-        raise RunInterrupted(stop.signum, plan.checkpoint)
+        whole = outputs.save_checkpoint(sim)
+        outputs.on_writer(lambda: _write_run_json(plan, whole, finished))
+        signum = ranks.largest(stop.signum or 0)
+    if signum and not finished:
+        raise RunInterrupted(signum, plan.checkpoint)
     return out

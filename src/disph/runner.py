@@ -14,6 +14,7 @@ from .hydro.engine import HydroConfig
 from .ics import problems
 from .ics.problems import Problem
 from .io.snapshot import write_snapshot
+from .parallel.launch import distribute
 from .simulation import Simulation, TimeSettings
 from .units import DIMENSIONLESS_UNITS
 
@@ -84,7 +85,8 @@ def problem_plan(params: RunParameters, sim: Simulation) -> driver.RunPlan:
     box = hydro.box_size + (0.0,) * (3 - len(hydro.box_size)) if hydro.periodic else None
 
     def write(s: Simulation, path: Path) -> None:
-        write_snapshot(path, time=s.time, redshift=0.0, scale_factor=1.0, gas=gas_snapshot_fields(s), dm={},
+        gas = driver.in_id_order(gas_snapshot_fields(s))
+        write_snapshot(path, time=s.time, redshift=0.0, scale_factor=1.0, gas=gas, dm={},
                        units=DIMENSIONLESS_UNITS, cosmology=None, parameters=flat_parameters,
                        scheme_name=hydro.scheme, kernel_name=hydro.kernel, gamma=hydro.gamma, box_size=box,
                        dimension=hydro.dim, self_gravity=s.gravity is not None)
@@ -98,25 +100,36 @@ def problem_plan(params: RunParameters, sim: Simulation) -> driver.RunPlan:
 
 
 def run_problem(params: RunParameters, progress: bool = True, restart: bool = False,
-                max_steps: int | None = None) -> Path:
+                max_steps: int | None = None, comm=None, expect_problem: str | None = None) -> Path:
     """Run a built-in problem with ``params`` (or continue it from its checkpoint with ``restart``:
     the parameters are the checkpoint's, the output folder ``params.output.directory``); write
     snapshots, checkpoints and run.json; return the output folder.
 
+    ``comm``: the MPI communicator of a run over several ranks (:mod:`disph.parallel`), None for
+    one process.  ``expect_problem``: with ``restart``, the problem the caller named; a checkpoint
+    of another problem is then refused.
     SIGINT/SIGTERM end the run after the current step with a checkpoint and :class:`RunInterrupted`.
     """
     if restart:
         directory = params.output.directory
-        sim, metadata = driver.resume(directory)
-        if metadata.get("kind") != RUN_KIND:
-            raise ValueError(f"--restart: {directory}/{driver.CHECKPOINT_NAME} is not a checkpoint of a "
-                             f"built-in problem (kind {metadata.get('kind')!r}; an IC-file run continues with "
-                             "--ics FILE --restart)")
-        params = parameters_from_dict(metadata["parameters"], source=f"{directory}/{driver.CHECKPOINT_NAME}")
+        checkpoint = f"{directory}/{driver.CHECKPOINT_NAME}"
+        kind = driver.checkpoint_kind(directory)
+        if kind != RUN_KIND:
+            raise ValueError(f"--restart: {checkpoint} is not a checkpoint of a built-in problem (kind {kind!r}; an "
+                             "IC-file run continues with --ics FILE --restart)")
+        saved = driver.load_run_metadata(directory)
+        saved_problem = saved["parameters"]["problem"]["name"]
+        if expect_problem is not None and expect_problem != saved_problem:
+            raise ValueError(f"--restart: {checkpoint} is a checkpoint of problem {saved_problem!r}, not "
+                             f"{expect_problem!r}; give another --output, or drop the problem to continue it")
+        sim, metadata = driver.resume(directory, comm)
+        params = parameters_from_dict(metadata["parameters"], source=checkpoint)
         params.output = dataclasses.replace(params.output, directory=directory)
     else:
         problem = make_problem(params)
         t_end = params.time.t_end if params.time.t_end is not None else problem.t_end
         params = dataclasses.replace(params, time=dataclasses.replace(params.time, t_end=t_end))
         sim = simulation_for_problem(problem, params)
+        if comm is not None and comm.size > 1:
+            sim = distribute(sim, comm)
     return driver.run(problem_plan(params, sim), sim, progress=progress, max_steps=max_steps)

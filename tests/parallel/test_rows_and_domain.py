@@ -76,7 +76,6 @@ def test_positions_of_names_a_missing_particle():
 
 def test_what_is_not_distributed_yet_says_so():
     from disph.hydro.engine import HydroConfig
-    from disph.parallel.hydro import DistributedHydroSolver
     from disph.parallel.run import DistributedSimulation
     from disph.particles import make_dark_matter
 
@@ -85,5 +84,3 @@ def test_what_is_not_distributed_yet_says_so():
     with pytest.raises(NotImplementedError, match="gravity and dark matter"):
         DistributedSimulation(gas, config, dm=make_dark_matter(np.zeros((1, 3)), np.zeros((1, 3)), 1.0, 0.1),
                               comm=SerialCommunicator())
-    with pytest.raises(NotImplementedError, match="checkpoint"):
-        DistributedHydroSolver(config, SerialCommunicator()).restore_lists(gas)

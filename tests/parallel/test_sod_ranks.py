@@ -10,20 +10,18 @@ gathered particles with :class:`~disph.simulation.Simulation` run here:
   other.
 """
 
-import os
-import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-import disph
-from disph.parallel.comm import SerialCommunicator, mpi_available
+from disph.parallel.comm import SerialCommunicator
 from disph.parallel.run import DistributedSimulation
 from disph.parallel.selftest import PROBLEMS, RESULT_FIELDS
 from disph.simulation import Simulation
+
+from .ranks import environment, mpirun
 
 CASES = {  # problem: (resolution, cross-section cells, t_end, max_steps)
     "sod": (16, 8, 0.05, None),
@@ -68,25 +66,10 @@ def test_one_rank_of_the_distributed_run_is_the_one_process_run_bitwise(one_proc
     assert _energy_drift(distributed.history) == _energy_drift(sim.history)
 
 
-def _mpirun():
-    if not mpi_available():
-        pytest.skip("mpi4py is not installed (pip install -e '.[mpi]')")
-    launcher = shutil.which("mpirun") or shutil.which("mpiexec")
-    if launcher is None:
-        pytest.skip("no mpirun/mpiexec on PATH (the [mpi] extra's mpich provides one)")
-    return launcher
-
-
-def _environment():
-    """One numba thread per rank, and this checkout's disph on the ranks' path."""
-    return dict(os.environ, NUMBA_NUM_THREADS="1",
-                PYTHONPATH=os.pathsep.join([str(Path(disph.__file__).parents[1]), os.environ.get("PYTHONPATH", "")]))
-
-
 def _run_two_ranks(name, out):
     resolution, cross, t_end, max_steps = CASES[name]
-    env = _environment()
-    command = [_mpirun(), "-n", "2", sys.executable, "-m", "disph.parallel.selftest", "--problem", name,
+    env = environment()
+    command = [mpirun(), "-n", "2", sys.executable, "-m", "disph.parallel.selftest", "--problem", name,
                "--resolution", str(resolution), "--cross-section", str(cross), "--t-end", str(t_end),
                "--check-ids", "--out", str(out)]
     if max_steps is not None:
@@ -136,8 +119,8 @@ def test_a_failing_rank_stops_every_rank_with_its_message(fault, message):
     the problem, and no result file is written."""
     import re
 
-    env = _environment()
-    command = [_mpirun(), "-n", "2", sys.executable, "-m", "disph.parallel.selftest", "--resolution", "16",
+    env = environment()
+    command = [mpirun(), "-n", "2", sys.executable, "-m", "disph.parallel.selftest", "--resolution", "16",
                "--cross-section", "8", "--t-end", "0.02", "--inject", fault]
     done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode != 0
@@ -157,8 +140,8 @@ print("splitter", int(weighted_splitters(keys[::-1].copy(), weights, comm)[0]))
 
 def test_splitters_balance_weight_not_count_across_ranks():
     """Half the weight (200) lies below key 134: keys 0..99 give 100, keys 100..133 give 34 x 3."""
-    env = _environment()
-    done = subprocess.run([_mpirun(), "-n", "2", sys.executable, "-c", _SPLITTER_SCRIPT], env=env,
+    env = environment()
+    done = subprocess.run([mpirun(), "-n", "2", sys.executable, "-c", _SPLITTER_SCRIPT], env=env,
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
     assert done.stdout.split().count("134") == 2, done.stdout  # both ranks agree

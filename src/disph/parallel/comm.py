@@ -30,13 +30,24 @@ def _check_op(op: str) -> None:
 
 
 class SerialCommunicator:
-    """The one-rank communicator: every collective is the identity."""
+    """The one-rank communicator: every collective is the identity.
+
+    Counters (for the cost model of docs/parallel.md; never printed): ``bytes_sent`` and
+    ``bytes_received``, the payload of :meth:`alltoallv` and :meth:`allgatherv` to and from other
+    ranks; ``calls``, the number of collective calls by name (each one at least one network
+    latency on R > 1 ranks).  They stay zero on one rank."""
 
     size = 1
     rank = 0
 
     def __init__(self):
         self.bytes_sent = 0
+        self.bytes_received = 0
+        self.calls = dict.fromkeys(("allreduce", "alltoall", "alltoallv", "allgatherv", "barrier"), 0)
+
+    def counters(self) -> dict[str, int]:
+        """A copy of the counters: bytes sent and received, and collective calls by name."""
+        return {"bytes_sent": self.bytes_sent, "bytes_received": self.bytes_received, **self.calls}
 
     def allreduce(self, values, op: str = "sum") -> np.ndarray:
         _check_op(op)
@@ -82,6 +93,7 @@ class Communicator(SerialCommunicator):
         recv = np.empty_like(send)
         mpi_op = {"sum": self._mpi.SUM, "min": self._mpi.MIN, "max": self._mpi.MAX}[op]
         self._comm.Allreduce(send, recv, op=mpi_op)
+        self.calls["allreduce"] += 1
         return recv
 
     def alltoall(self, counts: np.ndarray) -> np.ndarray:
@@ -91,6 +103,7 @@ class Communicator(SerialCommunicator):
             raise ValueError(f"alltoall needs one count per rank ({self.size}), got shape {send.shape}")
         recv = np.empty(self.size, dtype=np.int64)
         self._comm.Alltoall(send, recv)
+        self.calls["alltoall"] += 1
         return recv
 
     def alltoallv(self, values: np.ndarray, send_counts: np.ndarray) -> np.ndarray:
@@ -113,6 +126,8 @@ class Communicator(SerialCommunicator):
         self._comm.Alltoallv([_as_bytes(values), (sb.astype(np.int32), sd.astype(np.int32)), byte],
                              [_as_bytes(recv), (rb.astype(np.int32), rd.astype(np.int32)), byte])
         self.bytes_sent += int(sb.sum() - sb[self.rank])
+        self.bytes_received += int(rb.sum() - rb[self.rank])
+        self.calls["alltoallv"] += 1
         return recv
 
     def allgatherv(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -127,10 +142,13 @@ class Communicator(SerialCommunicator):
         self._comm.Allgatherv([_as_bytes(values), self._mpi.BYTE],
                               [_as_bytes(recv), (rb.astype(np.int32), rd.astype(np.int32)), self._mpi.BYTE])
         self.bytes_sent += int(len(values) * row * (self.size - 1))
+        self.bytes_received += int(rb.sum() - rb[self.rank])
+        self.calls["allgatherv"] += 1
         return recv, counts
 
     def barrier(self) -> None:
         self._comm.Barrier()
+        self.calls["barrier"] += 1
 
     def abort(self, code: int = 1) -> None:
         """Stop every rank (a failing rank calls this so that the others never hang)."""

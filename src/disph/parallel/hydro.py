@@ -206,9 +206,25 @@ class DistributedHydroSolver:
         self._wake = None
 
     def restore_lists(self, gas: ParticleSet) -> None:
-        """Checkpoint restarts are one-process only for now (:mod:`disph.io.checkpoint`)."""
-        raise NotImplementedError("restarting a run across ranks from a checkpoint is not supported yet; "
-                                  "restart it in one process")
+        """As :meth:`HydroSolver.restore_lists` (collective): the ghosts of a compute with every
+        particle active, at the current positions and supports, and the engine's tree and lists
+        over local + ghosts, computing nothing.  A run restored from a checkpoint between two
+        timeline segments calls the limiter (:meth:`limited_bins`) before its first compute;
+        the limiter takes minima over neighbours, so any ghost set that holds them all gives the
+        bins of the uninterrupted run."""
+        active = np.ones(len(gas), dtype=np.bool_)
+        self._base = _start_support(gas.smoothing_length, gas.smoothing_length_reference)
+        ghosts, _flags, _reach, _ids = self._exchange(gas, active, GHOST_MARGIN)
+        combined = concatenate(gas, ghosts)
+        if len(combined):
+            self.engine.restore_lists(combined)
+        self._local_index = np.flatnonzero(np.isin(combined.ids, gas.ids))
+        self._combined = combined
+        self._near_index = positions_of(combined.ids, self._near.received_ids)
+        self._outer_index = positions_of(combined.ids, self._outer.received_ids)
+        gas.arrays = subset(combined, self._local_index).arrays
+        self._active = np.ones(len(gas), dtype=np.bool_)
+        self._wake = None
 
     def _combined_bins(self, gas: ParticleSet, time_bin: np.ndarray) -> np.ndarray:
         """Bins of local + ghosts in the combined order, the ghosts' read from their owners."""

@@ -82,6 +82,17 @@ class DistributedSimulation(Simulation):
         self._initialised = True
         self.history.append(self._record(0.0, 0.0, len(self.gas), 0))
 
+    def resume(self) -> None:
+        """Continue from a checkpoint, each rank given any share of the saved particles (collective):
+        check parameters and IDs, distribute by Morton key and, when saved between timeline
+        segments, rebuild the limiter's neighbour lists (as one process does on a restart).
+        The saved forces and densities are kept: nothing is recomputed."""
+        check_same_parameters(self.comm, self.hydro, self.timestep, self.time, self.step_count, self.segment)
+        self.total_gas = check_unique_ids(self.gas.ids, self.comm)
+        self.decomposition.update(self.gas, force=True)
+        if self.segment is None:
+            self.solver.restore_lists(self.gas)
+
     def _new_bins(self, species, index, is_gas, part, tick, top_bin, ti_now, old_bins):
         bins = super()._new_bins(species, index, is_gas, part, tick, top_bin, ti_now, old_bins)
         if not self.timestep.individual:  # one global step: the smallest on any rank
