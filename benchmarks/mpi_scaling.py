@@ -4,6 +4,8 @@ collective calls per step and rank (the counters of :mod:`disph.parallel.comm`).
     NUMBA_NUM_THREADS=1 python benchmarks/mpi_scaling.py --problem pulse --resolution 64 --steps 4
     NUMBA_NUM_THREADS=1 mpirun -n 2 python benchmarks/mpi_scaling.py --problem pulse --resolution 64 --steps 4
 
+    python benchmarks/mpi_scaling.py --resolution 128 --ghost-geometry 16 64 256
+
 The run is the one of ``disph run PROBLEM --resolution N`` (its parameters, ICs and settings).
 One process (no launcher, or one rank) runs :class:`~disph.simulation.Simulation`; R ranks run
 its distributed form (:func:`disph.parallel.launch.distribute`).  The first force evaluation
@@ -77,13 +79,58 @@ def measure(problem: str, resolution: int, steps: int) -> dict | None:
     }
 
 
+def morton_ghost_layers(grid: int, ranks: int, width: float) -> dict:
+    """Both ghost layers of equal-count Morton domains of a periodic ``grid``^3 lattice: per rank,
+    the lattice points of other ranks within ``width`` spacings of its own (layer 1, the
+    neighbour ghosts) and within ``width`` of those (layer 2, their neighbours).  Returns the
+    mean and largest of each layer over ranks, in units of the rank's own count."""
+    from disph.tree import _bits_per_dim, _morton_keys
+
+    axis = np.arange(grid)
+    cells = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), axis=-1).reshape(-1, 3)
+    keys = _morton_keys((cells + 0.5) / grid, 3, np.zeros(3), 1.0, _bits_per_dim(3))
+    owner = np.empty(len(cells), dtype=np.int64)
+    owner[np.argsort(keys, kind="stable")] = np.arange(len(cells)) * ranks // len(cells)
+    span = int(np.ceil(width))
+    d = np.arange(-span, span + 1)
+    offsets = np.stack(np.meshgrid(d, d, d, indexing="ij"), axis=-1).reshape(-1, 3)
+    offsets = offsets[(offsets**2).sum(axis=1) <= width**2]
+
+    def dilate(mask: np.ndarray) -> np.ndarray:
+        points = cells[mask]
+        out = np.zeros(len(cells), dtype=np.bool_)
+        for offset in offsets:
+            shifted = (points + offset) % grid
+            out[(shifted[:, 0] * grid + shifted[:, 1]) * grid + shifted[:, 2]] = True
+        return out
+
+    first, second = [], []
+    for r in range(ranks):
+        own = owner == r
+        layer1 = dilate(own) & ~own
+        layer2 = dilate(layer1) & ~own & ~layer1
+        first.append(layer1.sum() / own.sum())
+        second.append(layer2.sum() / own.sum())
+    return {"grid": grid, "ranks": ranks, "per_rank": len(cells) // ranks, "width": width,
+            "layer1_mean": float(np.mean(first)), "layer1_max": float(np.max(first)),
+            "layer2_mean": float(np.mean(second)), "layer2_max": float(np.max(second))}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--problem", default="pulse")
     parser.add_argument("--resolution", type=int, default=64)
     parser.add_argument("--steps", type=int, default=4)
     parser.add_argument("--out", help="JSON file written by rank 0")
+    parser.add_argument("--ghost-geometry", type=int, nargs="+", metavar="R",
+                        help="no run: the ghost layers of R equal-count Morton domains of a --resolution^3 lattice "
+                             "(width 1.5 H, H of 128 neighbours), for each R given")
     args = parser.parse_args(argv)
+    if args.ghost_geometry:
+        width = 1.5 * (128.0 * 3.0 / (4.0 * np.pi)) ** (1.0 / 3.0)  # spacings
+        for ranks in args.ghost_geometry:
+            print(json.dumps(morton_ghost_layers(args.resolution, ranks, width)), flush=True)
+        return 0
     result = measure(args.problem, args.resolution, args.steps)
     if result is not None:
         text = json.dumps(result, indent=1)

@@ -202,8 +202,8 @@ class _Outputs:
         return whole
 
     def checkpoint_due(self) -> bool:
-        """True on every rank when the wall time since the last checkpoint passed on any rank (collective)."""
-        return self.ranks.any(_time.perf_counter() - self.last_checkpoint > 60.0 * self.plan.checkpoint_minutes)
+        """True when the wall time since the last checkpoint passed ``checkpoint_minutes`` (this rank's clock)."""
+        return _time.perf_counter() - self.last_checkpoint > 60.0 * self.plan.checkpoint_minutes
 
     def on_output(self, sim: Simulation, index: int) -> None:
         """Called by :meth:`Simulation.run` at every synchronisation point (on every rank at the same step)."""
@@ -248,10 +248,11 @@ def run(plan: RunPlan, sim: Simulation, progress: bool = True, max_steps: int | 
     def on_step(s: Simulation) -> None:
         if bar is not None:
             bar.update(s)
-        stopping = ranks.largest(stop.signum or 0) > 0  # a signal to one rank stops them all, at this step
-        if outputs.checkpoint_due() or stopping:
+        # one decision for all ranks, at this step: a checkpoint due on any rank's clock, a signal to any rank
+        signum, due = ranks.largest(stop.signum or 0, outputs.checkpoint_due())
+        if due or signum:
             outputs.save_checkpoint(s)
-        if stopping:
+        if signum:
             raise StopRequest
 
     with SignalStop() as stop:
@@ -266,7 +267,7 @@ def run(plan: RunPlan, sim: Simulation, progress: bool = True, max_steps: int | 
         # still under the handler: a signal now waits for these files (a finished run then exits 0)
         whole = outputs.save_checkpoint(sim)
         outputs.on_writer(lambda: _write_run_json(plan, whole, finished))
-        signum = ranks.largest(stop.signum or 0)
+        (signum,) = ranks.largest(stop.signum or 0)
     if signum and not finished:
         raise RunInterrupted(signum, plan.checkpoint)
     return out

@@ -1,8 +1,8 @@
 """What the run driver needs to write one file whatever the number of ranks.
 
 :class:`RunRanks` is the driver's view of the ranks of a run: which rank writes files
-(rank 0), decisions every rank must take together (a checkpoint is due, a stop signal
-arrived on some rank) and errors of the writing rank made every rank's error.
+(rank 0), decisions every rank must take together (:meth:`RunRanks.largest`: a checkpoint is due, a stop
+signal arrived on some rank) and errors of the writing rank made every rank's error.
 :meth:`RunRanks.gathered` builds, on rank 0, a one-process
 :class:`~disph.simulation.Simulation` holding every rank's particles with all their fields,
 **in particle-ID order**, and the run's state; snapshot writers and the checkpoint writer
@@ -46,12 +46,6 @@ class RunRanks:
         """True on the rank that writes snapshots, checkpoints and run.json (rank 0)."""
         return self.comm.rank == 0
 
-    def any(self, flag: bool) -> bool:
-        """True on every rank if ``flag`` is true on any (collective)."""
-        if self.serial:
-            return bool(flag)
-        return bool(self.comm.allreduce(np.array([int(bool(flag))], dtype=np.int64), "max")[0])
-
     def check_same(self, what: str, value) -> None:
         """Raise on every rank unless every rank holds an equal ``value`` (compared by its repr;
         collective).  The message names the ranks that differ from rank 0."""
@@ -65,11 +59,11 @@ class RunRanks:
             raise ValueError(f"rank(s) {', '.join(str(r) for r in differ)} were given other {what} than rank 0; "
                              "every rank must run with the same parameters")
 
-    def largest(self, value: int) -> int:
-        """The largest ``value`` over ranks (collective)."""
+    def largest(self, *values: int) -> tuple[int, ...]:
+        """The largest of each of ``values`` over ranks (collective: one reduction for all)."""
         if self.serial:
-            return int(value)
-        return int(self.comm.allreduce(np.array([int(value)], dtype=np.int64), "max")[0])
+            return tuple(int(v) for v in values)
+        return tuple(int(v) for v in self.comm.allreduce(np.array(values, dtype=np.int64), "max"))
 
     def agree(self, error: Exception | None) -> None:
         """Raise on every rank if any rank failed (collective); see :func:`~disph.parallel.hydro.agree_on_failure`."""
