@@ -184,20 +184,16 @@ class _Outputs:
         if self.ranks.writes_files:
             try:
                 write()
-            except Exception as exc:  # noqa: BLE001 (raised again, on every rank, just below)
+            except Exception as exc:  # raised again, on every rank, just below
                 error = exc
         self.ranks.agree(error)
 
-    def _write(self, sim: Simulation, write: Callable[[Simulation], None]) -> Simulation | None:
-        """``write(whole)`` with ``whole`` every rank's particles, on the writing rank (collective).
-        Returns ``whole`` (``sim`` itself in one process; None on the ranks that do not write)."""
-        whole = self.ranks.gathered(sim)
-        self.on_writer(lambda: write(whole))
-        return whole
-
-    def save_checkpoint(self, sim: Simulation) -> Simulation | None:
-        """The checkpoint (collective); returns the gathered run (None on ranks other than the writer)."""
-        whole = self._write(sim, lambda s: save_checkpoint(self.plan.checkpoint, s, self.metadata))
+    def save_checkpoint(self, sim: Simulation, gathered: tuple[Simulation | None] | None = None) -> Simulation | None:
+        """The checkpoint (collective).  ``gathered``: ``(whole,)``, the result of
+        ``ranks.gathered(sim)`` at this step (else it is gathered here).  Returns the gathered run
+        (``sim`` itself in one process, None on the ranks that do not write)."""
+        (whole,) = (self.ranks.gathered(sim),) if gathered is None else gathered
+        self.on_writer(lambda: save_checkpoint(self.plan.checkpoint, whole, self.metadata))
         self.last_checkpoint = _time.perf_counter()
         return whole
 
@@ -212,8 +208,9 @@ class _Outputs:
         k = self.snapshot_index.get(self.times[index])
         if k is None:
             return
-        self._write(sim, lambda s: self.plan.write_snapshot(s, Path(self.plan.output) / f"snapshot_{k:04d}.hdf5"))
-        self.save_checkpoint(sim)
+        whole = self.ranks.gathered(sim)  # every rank's particles, on the rank that writes
+        self.on_writer(lambda: self.plan.write_snapshot(whole, Path(self.plan.output) / f"snapshot_{k:04d}.hdf5"))
+        self.save_checkpoint(sim, (whole,))
 
 
 def _write_run_json(plan: RunPlan, sim: Simulation, finished: bool) -> None:

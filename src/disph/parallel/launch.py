@@ -2,7 +2,7 @@
 
 :func:`launched_ranks` reads the process count the launcher puts in the environment
 (MPICH/Hydra and Intel MPI: ``PMI_SIZE``; Open MPI: ``OMPI_COMM_WORLD_SIZE``; PMIx
-launchers: ``PMIX_SIZE``... see :data:`SIZE_VARIABLES`) without importing mpi4py, so a
+launchers: ``PMIX_SIZE``; see :data:`SIZE_VARIABLES`) without importing mpi4py, so a
 plain ``disph run`` never loads MPI.  :func:`run_communicator` returns MPI's world only
 when more than one rank was launched; ``mpirun -n 1`` runs exactly as one process.
 
@@ -29,9 +29,10 @@ from .comm import SerialCommunicator, mpi_available
 from .rows import subset
 from .run import DistributedSimulation
 
-SIZE_VARIABLES = ("PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "PMIX_SIZE", "MV2_COMM_WORLD_SIZE", "SLURM_NTASKS")
-"""Environment variables in which launchers give the number of processes started (first found wins;
-``SLURM_NTASKS`` last, as it is also set in a batch job's own shell)."""
+SIZE_VARIABLES = ("PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "PMIX_SIZE", "MV2_COMM_WORLD_SIZE")
+"""Environment variables in which launchers give the number of processes started (first found wins).
+``srun`` sets ``PMI_SIZE`` or ``PMIX_SIZE``; ``SLURM_NTASKS`` is not read, since a batch job's own
+shell has it too, where a plain ``disph run`` is one process."""
 
 
 def launched_ranks(environ=None) -> int:
