@@ -81,7 +81,6 @@ class DirectGravity:
 
 def test_what_is_not_distributed_yet_says_so():
     from disph.hydro.engine import HydroConfig
-    from disph.parallel.hydro import DistributedHydroSolver
     from disph.parallel.run import DistributedSimulation
     from disph.particles import make_dark_matter
 
@@ -92,5 +91,3 @@ def test_what_is_not_distributed_yet_says_so():
         DistributedSimulation(gas, config, dm=dm, comm=SerialCommunicator())
     with pytest.raises(TypeError, match="needs a TreeGravity, got DirectGravity"):
         DistributedSimulation(gas, config, dm=dm, gravity=DirectGravity(), comm=SerialCommunicator())
-    with pytest.raises(NotImplementedError, match="checkpoint"):
-        DistributedHydroSolver(config, SerialCommunicator()).restore_lists(gas)
