@@ -13,9 +13,8 @@ import pytest
 from disph import __version__, driver
 from disph.cli import main
 from disph.config import RunParameters
-from disph.parallel.comm import SerialCommunicator
-from disph.parallel.launch import distribute, launched_ranks
-from disph.runner import make_problem, run_problem, simulation_for_problem
+from disph.parallel.launch import launched_ranks
+from disph.runner import run_problem
 
 from .ranks import environment
 
@@ -78,20 +77,3 @@ def test_a_run_without_a_launcher_never_imports_mpi4py():
     env = {k: v for k, v in environment().items() if k not in ("PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "PMIX_SIZE")}
     done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
-
-
-class _TwoRanks(SerialCommunicator):
-    """Rank 0 of two, for what is decided before any collective call."""
-
-    size = 2
-
-
-def test_a_gravity_run_says_it_is_not_distributed_yet():
-    """Until gravity runs across ranks (then this test goes): `mpirun -n 2 disph santa-barbara`
-    and gravity problems stop with this message (seen on both ranks, MPI_Abort, status 2)."""
-    params = RunParameters()
-    params.problem.name, params.problem.resolution = "evrard", 6
-    sim = simulation_for_problem(make_problem(params), params)
-    assert sim.gravity is not None
-    with pytest.raises(ValueError, match=r"cannot be split over 2 MPI ranks yet \(gravity and dark matter"):
-        distribute(sim, _TwoRanks())

@@ -116,9 +116,11 @@ class DistributedSimulation(Simulation):
         check parameters and IDs, distribute by Morton key and, when saved between timeline
         segments, rebuild the limiter's neighbour lists (as one process does on a restart).
         The saved forces and densities are kept: nothing is recomputed."""
-        check_same_parameters(self.comm, self.hydro, self.timestep, self.time, self.step_count, self.segment)
+        check_same_parameters(self.comm, self.hydro, self.timestep, self.time, self.step_count, self.segment,
+                              self._gravity_settings(), self.dm is None)
         self.total_gas = check_unique_ids(self.gas.ids, self.comm)
-        self.decomposition.update(self.gas, force=True)
+        self.total_dm = check_unique_ids(self.dm.ids, self.comm, "dark-matter") if self.dm is not None else 0
+        self.decomposition.update(self.gas, force=True, dm=self.dm)
         if self.segment is None:
             self.solver.restore_lists(self.gas)
 
