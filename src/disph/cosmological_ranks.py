@@ -106,6 +106,7 @@ def _write_result(path: str, sim: DistributedSimulation, comm: SerialCommunicato
     gas = gather_by_id(sim.gas, GAS_FIELDS, comm)
     dm = gather_by_id(sim.dm, SPECIES_FIELDS, comm)
     counts = comm.allreduce(np.eye(comm.size, dtype=np.int64)[comm.rank] * (len(sim.gas) + len(sim.dm)))
+    wakeups = int(comm.allreduce(np.array([sim.wakeups], dtype=np.int64))[0])
     mean_received = np.mean(sim.gravity.exchanged, axis=0) if sim.gravity.exchanged else np.zeros(2)
     received = comm.allreduce(np.eye(comm.size)[comm.rank][:, None] * mean_received)  # (rank, particles / cells)
     if comm.rank != 0:
@@ -113,7 +114,7 @@ def _write_result(path: str, sim: DistributedSimulation, comm: SerialCommunicato
     result = {f"gas_{k}": v for k, v in gas.items()} | {f"dm_{k}": v for k, v in dm.items()}
     result |= {"energy": np.array([r.total_energy for r in sim.history]), "time": np.array(sim.time),
                "steps": np.array(sim.step_count), "ranks": np.array(comm.size), "local_counts": counts,
-               "rebalances": np.array(sim.decomposition.rebalances), "wakeups": np.array(sim.wakeups),
+               "rebalances": np.array(sim.decomposition.rebalances), "wakeups": np.array(wakeups),
                "id_checks": np.array(id_checks), "gravity_received": received}
     tmp = f"{path}.tmp.npz"
     np.savez(tmp, **result)
