@@ -16,7 +16,8 @@ from disph.parallel.comm import SerialCommunicator
 from disph.parallel.gravity import DistributedTreeGravity
 
 from .gravity_forces_ranks import clustered_particles
-from .test_sod_ranks import _environment, _mpirun
+from .ranks import environment as _environment
+from .ranks import mpirun as _mpirun
 
 
 def _relative_errors(a, reference):

@@ -16,7 +16,8 @@ from disph.cosmological_ranks import GAS_FIELDS, SPECIES_FIELDS, cluster_summary
 from disph.cosmological_run import SantaBarbaraConfig, initial_conditions_for, santa_barbara_plan, simulation_from_ics
 from disph.driver import run
 
-from .test_sod_ranks import _environment, _mpirun
+from .ranks import environment as _environment
+from .ranks import mpirun as _mpirun
 
 pytestmark = pytest.mark.slow  # two runs of a minute or more each (CI runs the slow tests too)
 

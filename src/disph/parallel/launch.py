@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 import traceback
 
 import numpy as np
@@ -111,6 +112,10 @@ def distribute(sim: Simulation, comm: SerialCommunicator) -> DistributedSimulati
     return distributed
 
 
+ABORT_GRACE_SECONDS = 1.0
+"""Seconds a failing rank waits between printing its error and MPI_Abort."""
+
+
 def abort_on_error(comm: SerialCommunicator, command: str, error: BaseException) -> None:
     """Print ``error`` named by this rank, then stop every rank (MPI_Abort): a rank never waits
     for one that stopped.  Errors all ranks raised together are printed by each of them."""
@@ -118,5 +123,8 @@ def abort_on_error(comm: SerialCommunicator, command: str, error: BaseException)
     if not isinstance(error, (ValueError, OSError)):
         traceback.print_exception(error, file=sys.stderr)
     print(f"disph {command}: rank {comm.rank} of {comm.size}: error: {message}", file=sys.stderr, flush=True)
+    # the launcher forwards a rank's output asynchronously and drops what it has not read when
+    # MPI_Abort ends the job: give it a moment to pass the message on
+    time.sleep(ABORT_GRACE_SECONDS)
     comm.abort(2)
     os._exit(2)  # MPI_Abort may return before the launcher ends this process: never go on
