@@ -267,7 +267,8 @@ def _figure_mass_functions(runs, output):
         if plotted:
             axis.set_xscale("log")
             axis.set_yscale("log")
-            axis.legend(fontsize=8)
+            if axis.get_legend_handles_labels()[0]:  # a panel can be empty (no gas in any clump)
+                axis.legend(fontsize=8)
         axis.set_xlabel(r"M [M$_\odot$]")
         axis.set_ylabel(r"N($\geq$ M)")
         axis.set_title(title, fontsize=9)
