@@ -27,7 +27,8 @@ from .cosmology import redshift_of_time
 from .ics.santa_barbara import SB_DEFAULTS
 from .parallel import DistributedSimulation, world
 from .parallel.comm import SerialCommunicator
-from .parallel.rows import pack_rows, send_rows, subset, unpack_rows
+from .parallel.io import gather_arrays_by_id
+from .parallel.rows import subset
 from .parallel.run import check_unique_ids
 
 SPECIES_FIELDS = ("ids", "masses", "positions", "velocities", "potential", "softening", "time_bin")
@@ -77,14 +78,7 @@ def run_santa_barbara_ranks(config: SantaBarbaraConfig, comm: SerialCommunicator
 def gather_by_id(species, fields, comm: SerialCommunicator | None = None) -> dict[str, np.ndarray] | None:
     """Rank 0: ``fields`` of every rank's particles of one species, sorted by ID (None elsewhere;
     without ``comm``, this process's particles)."""
-    comm = SerialCommunicator() if comm is None else comm
-    rows = pack_rows(species, np.arange(len(species)), fields)
-    gathered = send_rows(comm, rows, np.zeros(len(rows), dtype=np.int64))
-    if comm.rank != 0:
-        return None
-    arrays = unpack_rows(species.schema, gathered, fields)
-    order = np.argsort(arrays["ids"], kind="stable")
-    return {k: v[order] for k, v in arrays.items()}
+    return gather_arrays_by_id(species, SerialCommunicator() if comm is None else comm, fields)
 
 
 def cluster_summary(gas: dict[str, np.ndarray], dm: dict[str, np.ndarray], redshift: float) -> dict[str, float]:

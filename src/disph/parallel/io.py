@@ -24,14 +24,22 @@ from .hydro import agree_on_failure
 from .rows import pack_rows, send_rows, unpack_rows
 
 
-def gather_by_id(particles: ParticleSet, comm: SerialCommunicator) -> ParticleSet | None:
-    """Every rank's ``particles`` (all fields) on rank 0, sorted by ID; None on the other ranks (collective)."""
-    rows = send_rows(comm, pack_rows(particles, np.arange(len(particles))), np.zeros(len(particles), dtype=np.int64))
+def gather_arrays_by_id(particles: ParticleSet, comm: SerialCommunicator, fields=None) -> dict[str, np.ndarray] | None:
+    """The ``fields`` (default all) of every rank's ``particles`` on rank 0, sorted by ID; None on
+    the other ranks (collective)."""
+    rows = send_rows(comm, pack_rows(particles, np.arange(len(particles)), fields),
+                     np.zeros(len(particles), dtype=np.int64))
     if comm.rank != 0:
         return None
-    arrays = unpack_rows(particles.schema, rows)
+    arrays = unpack_rows(particles.schema, rows, fields)
     order = np.argsort(arrays["ids"], kind="stable")
-    return ParticleSet(schema=particles.schema, arrays={k: np.ascontiguousarray(v[order]) for k, v in arrays.items()})
+    return {k: np.ascontiguousarray(v[order]) for k, v in arrays.items()}
+
+
+def gather_by_id(particles: ParticleSet, comm: SerialCommunicator) -> ParticleSet | None:
+    """Every rank's ``particles`` (all fields) on rank 0, sorted by ID; None on the other ranks (collective)."""
+    arrays = gather_arrays_by_id(particles, comm)
+    return None if arrays is None else ParticleSet(schema=particles.schema, arrays=arrays)
 
 
 class RunRanks:
