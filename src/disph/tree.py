@@ -359,18 +359,6 @@ def identity_order(tree: Octree) -> Octree:
 
 
 @nb.njit(cache=True)
-def _hmax_leaves(order, leaves, start, count, smoothing_length, node_hmax):
-    for li in range(leaves.size):  # memory-bound: serial beats thread start-up
-        node = leaves[li]
-        hm = 0.0
-        for k in range(start[node], start[node] + count[node]):
-            h = smoothing_length[order[k]]
-            if h > hm:
-                hm = h
-        node_hmax[node] = hm
-
-
-@nb.njit(cache=True)
 def _hmax_up(first_child, num_children, node_hmax):
     for node in range(first_child.size - 1, -1, -1):
         if first_child[node] < 0:
@@ -384,7 +372,7 @@ def _hmax_up(first_child, num_children, node_hmax):
 
 def update_node_hmax(tree: Octree, smoothing_length: np.ndarray) -> None:
     """Refresh ``tree.node_hmax`` with the largest smoothing length under each node."""
-    _hmax_leaves(tree.order, tree.leaves, tree.node_start, tree.node_count, smoothing_length, tree.node_hmax)
+    tree.node_hmax[tree.leaves] = leaf_hmax(tree.order, tree.leaves, tree.node_start, tree.node_count, smoothing_length)
     _hmax_up(tree.node_first_child, tree.node_num_children, tree.node_hmax)
 
 
@@ -523,7 +511,7 @@ def interaction_lists(tree: Octree, search_radius: np.ndarray, symmetric: bool, 
 def leaf_hmax(order, leaves, start, count, smoothing_length):
     """Largest smoothing length in each leaf (indexed like ``tree.leaves``)."""
     out = np.empty(leaves.size)
-    for li in range(leaves.size):
+    for li in range(leaves.size):  # memory-bound: serial beats thread start-up
         node = leaves[li]
         hm = 0.0
         for k in range(start[node], start[node] + count[node]):
