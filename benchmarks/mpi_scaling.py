@@ -6,6 +6,15 @@ collective calls per step and rank (the counters of :mod:`disph.parallel.comm`).
 
     python benchmarks/mpi_scaling.py --resolution 128 --ghost-geometry 16 64 256
 
+    NUMBA_NUM_THREADS=1 python benchmarks/mpi_scaling.py --santa-barbara 32 --one-process
+    NUMBA_NUM_THREADS=1 mpirun -n 2 python benchmarks/mpi_scaling.py --santa-barbara 32
+
+``--santa-barbara N`` runs the 2 x N^3 Santa Barbara job (DISPH, FAST, its defaults) to ``--z-end``
+instead, on R ranks with :func:`disph.cosmological_ranks.santa_barbara_ranks` (with one rank and
+``--one-process``: the one-process :class:`~disph.simulation.Simulation` of the same ICs), with
+the job's synchronisation points; no snapshots are written.  The record then sums the steps
+(a whole run's steps are far from alike: fully active early, a few active particles late).
+
 The run is the one of ``disph run PROBLEM --resolution N`` (its parameters, ICs and settings).
 One process (no launcher, or one rank) runs :class:`~disph.simulation.Simulation`; R ranks run
 its distributed form (:func:`disph.parallel.launch.distribute`).  The first force evaluation
@@ -79,6 +88,49 @@ def measure(problem: str, resolution: int, steps: int) -> dict | None:
     }
 
 
+def measure_santa_barbara(grid: int, z_end: float, max_steps: int | None, one_process: bool) -> dict | None:
+    """The record of rank 0 for the Santa Barbara job (None on the other ranks; collective)."""
+    from disph.cosmological_ranks import santa_barbara_ranks
+    from disph.cosmological_run import (
+        SantaBarbaraConfig,
+        initial_conditions_for,
+        santa_barbara_plan,
+        simulation_from_ics,
+    )
+
+    comm = run_communicator() or SerialCommunicator()
+    config = SantaBarbaraConfig(grid_size=grid, scheme="disph", z_end=z_end, output=os.devnull)
+    start, cpu = time.perf_counter(), time.process_time()
+    if one_process and comm.size == 1:
+        ics, config = initial_conditions_for(config)
+        sim = simulation_from_ics(ics, config)
+    else:
+        sim, config = santa_barbara_ranks(config, comm)
+    plan = santa_barbara_plan(config)
+    times = sorted({float(t) for t in plan.output_times} | {float(t) for t in plan.sync_times})
+    setup = [time.perf_counter() - start, time.process_time() - cpu]
+    begin = {"cpu": time.process_time(), **comm.counters()}
+    sim.run(plan.t_end, times, on_output=lambda s, _k: plan.on_sync(s), max_steps=max_steps)
+    wall = time.perf_counter() - start - setup[0]
+    end = {"cpu": time.process_time(), **comm.counters()}
+    totals = {k: _per_rank(comm, np.array([end[k] - begin[k]], dtype=np.float64)) for k in end}
+    wall_max = float(comm.allreduce(np.array([wall]), "max")[0])
+    local = comm.allreduce(np.eye(comm.size)[comm.rank] * (len(sim.gas) + len(sim.dm))).astype(int).tolist()
+    steps = int(sim.step_count)
+    if comm.rank != 0:
+        return None
+    per_step = {k: [v[0] / max(steps, 1) for v in values] for k, values in totals.items() if k != "cpu"}
+    return {
+        "problem": f"santa-barbara 2 x {grid}^3 DISPH", "z_end": z_end, "ranks": comm.size,
+        "one_process": bool(one_process and comm.size == 1),
+        "threads": int(os.environ.get("NUMBA_NUM_THREADS", "0")), "load_average": list(os.getloadavg()),
+        "setup": {"wall": setup[0], "cpu": setup[1]}, "steps": steps, "run_wall": wall_max,
+        "run_cpu_per_rank": [v[0] for v in totals["cpu"]], "local_particles_at_end": local,
+        "per_step_and_rank": per_step,
+        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+    }
+
+
 def morton_ghost_layers(grid: int, ranks: int, width: float) -> dict:
     """Both ghost layers of equal-count Morton domains of a periodic ``grid``^3 lattice: per rank,
     the lattice points of other ranks within ``width`` spacings of its own (layer 1, the
@@ -122,6 +174,12 @@ def main(argv=None) -> int:
     parser.add_argument("--resolution", type=int, default=64)
     parser.add_argument("--steps", type=int, default=4)
     parser.add_argument("--out", help="JSON file written by rank 0")
+    parser.add_argument("--santa-barbara", type=int, metavar="N",
+                        help="run the 2 x N^3 Santa Barbara job instead of --problem (whole run to --z-end)")
+    parser.add_argument("--z-end", type=float, default=0.0)
+    parser.add_argument("--max-steps", type=int, default=None)
+    parser.add_argument("--one-process", action="store_true",
+                        help="with --santa-barbara on one rank: the one-process Simulation, not the distributed one")
     parser.add_argument("--ghost-geometry", type=int, nargs="+", metavar="R",
                         help="no run: the ghost layers of R equal-count Morton domains of a --resolution^3 lattice "
                              "(width 1.5 H, H of 128 neighbours), for each R given")
@@ -131,7 +189,10 @@ def main(argv=None) -> int:
         for ranks in args.ghost_geometry:
             print(json.dumps(morton_ghost_layers(args.resolution, ranks, width)), flush=True)
         return 0
-    result = measure(args.problem, args.resolution, args.steps)
+    if args.santa_barbara:
+        result = measure_santa_barbara(args.santa_barbara, args.z_end, args.max_steps, args.one_process)
+    else:
+        result = measure(args.problem, args.resolution, args.steps)
     if result is not None:
         text = json.dumps(result, indent=1)
         print(text)
