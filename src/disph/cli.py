@@ -157,7 +157,14 @@ def _add_run_parser(sub) -> None:
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--restart", action="store_true",
                      help="continue the run in --output from its checkpoint (its parameters are the checkpoint's)")
+    _add_memory_argument(run)
     _add_ics_arguments(run)
+
+
+def _add_memory_argument(parser) -> None:
+    parser.add_argument("--no-memory-check", dest="check_memory", action="store_false",
+                        help="start even if the projected memory (particles x 2.2 kB, BENCHMARKS.md) exceeds what "
+                             "the machine has available")
 
 
 def _add_santa_barbara_parser(sub) -> None:
@@ -187,6 +194,7 @@ def _add_santa_barbara_parser(sub) -> None:
     sb_run.add_argument("--restart", action="store_true", help="continue each scheme from its checkpoint")
     sb_run.add_argument("--no-analysis", action="store_true", help="skip the comparison report")
     sb_run.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_memory_argument(sb_run)
     _add_ics_arguments(sb_run)
 
 
@@ -256,14 +264,16 @@ def _cmd_run(args) -> int:
     if args.restart and (params.initial_conditions.file is not None or checkpoint_kind(directory) == COSMOLOGICAL):
         # the parameters are the checkpoint's: the IC file need not be named again
         return _report(lambda: run_santa_barbara(SantaBarbaraConfig(output=directory), progress, restart=True,
-                                                 comm=comm), comm)
+                                                 comm=comm, check_memory=args.check_memory), comm)
     if params.initial_conditions.file is not None:
         config = config_from_run_parameters(params)
-        return _report(lambda: run_santa_barbara(config, progress=progress, comm=comm), comm)
+        return _report(lambda: run_santa_barbara(config, progress=progress, comm=comm,
+                                                 check_memory=args.check_memory), comm)
     from .runner import run_problem
 
     return _report(lambda: run_problem(params, progress=progress, restart=args.restart, comm=comm,
-                                       expect_problem=args.problem if args.restart else None), comm)
+                                       expect_problem=args.problem if args.restart else None,
+                                       check_memory=args.check_memory), comm)
 
 
 def _report(start_run, comm=None) -> int:
@@ -382,7 +392,8 @@ def _cmd_santa_barbara(args) -> int:
             if not config.ics:
                 print(f"   {describe_peak(config.peak_overdensity_z0, config.peak_height)}")
         try:
-            runs.append(run_santa_barbara(config, progress=not args.quiet, restart=args.restart, comm=comm))
+            runs.append(run_santa_barbara(config, progress=not args.quiet, restart=args.restart, comm=comm,
+                                          check_memory=args.check_memory))
         except RunInterrupted as stop:
             if first:
                 print(f"disph santa-barbara: {config.label}: {stop}", file=sys.stderr)

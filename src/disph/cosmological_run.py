@@ -258,7 +258,7 @@ def restored_run(output, comm=None) -> tuple[Simulation, SantaBarbaraConfig]:
 
 
 def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart: bool = False,
-                      max_steps: int | None = None, comm=None) -> Path:
+                      max_steps: int | None = None, comm=None, check_memory: bool = True) -> Path:
     """Run (or continue, with ``restart``) one Santa Barbara simulation; returns its output folder.
 
     :func:`disph.driver.run` writes ``snapshot_NNNN.hdf5`` at the output redshifts,
@@ -267,6 +267,7 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
     A signal raises :class:`RunInterrupted` once the checkpoint and run.json are written.
     ``comm``: the MPI communicator of a run over several ranks (every rank makes or reads the same
     ICs and keeps its share; :func:`disph.parallel.launch.distribute`), None for one process.
+    ``check_memory``: see :func:`disph.driver.run`.
     """
     if restart:
         sim, config = restored_run(config.output, comm)
@@ -275,7 +276,7 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
         sim = simulation_from_ics(ics, config)
         if comm is not None and comm.size > 1:
             sim = distribute(sim, comm)
-    return run(santa_barbara_plan(config), sim, progress=progress, max_steps=max_steps)
+    return run(santa_barbara_plan(config), sim, progress=progress, max_steps=max_steps, check_memory=check_memory)
 
 
 def config_from_run_parameters(params) -> SantaBarbaraConfig:

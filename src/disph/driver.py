@@ -39,6 +39,7 @@ import numpy as np
 from . import __version__
 from .interrupts import RunInterrupted, SignalStop, StopRequest
 from .io.checkpoint import load_checkpoint, load_metadata, save_checkpoint
+from .memory import InsufficientMemory, memory_shortfall, ranks_on_this_machine
 from .parallel.io import RunRanks
 from .simulation import Simulation
 
@@ -120,6 +121,18 @@ def checkpoint_kind(output) -> str | None:
     """The kind of run (the ``kind`` of its metadata) whose checkpoint is in ``output``."""
     metadata = load_run_metadata(output)
     return metadata.get("kind", "cosmological" if "config" in metadata else None)
+
+
+def _check_memory(sim: Simulation, ranks: RunRanks) -> None:
+    """Raise on every rank if any rank's projected memory exceeds its machine's share (collective)."""
+    local = len(sim.gas) + (len(sim.dm) if sim.dm is not None else 0)
+    total = int(ranks.comm.allreduce(np.array([local], dtype=np.int64))[0])
+    reason = memory_shortfall(local, total, gathers=ranks.writes_files and not ranks.serial,
+                              ranks_here=ranks_on_this_machine() if not ranks.serial else 1)
+    (short,) = ranks.largest(int(reason is not None))
+    if short:
+        raise InsufficientMemory(reason or "another rank's projected memory exceeds what its machine has "
+                                 "available (its message names the figures)")
 
 
 class _TimeBar:
@@ -227,13 +240,18 @@ def _write_run_json(plan: RunPlan, sim: Simulation, finished: bool) -> None:
     _write_text_atomically(Path(plan.output) / "run.json", text)
 
 
-def run(plan: RunPlan, sim: Simulation, progress: bool = True, max_steps: int | None = None) -> Path:
+def run(plan: RunPlan, sim: Simulation, progress: bool = True, max_steps: int | None = None,
+        check_memory: bool = True) -> Path:
     """Run ``sim`` (fresh, or restored by :func:`resume`) to ``plan.t_end``; returns the output folder.
 
     ``max_steps``: stop (with a checkpoint) once the run has taken this many steps in all.
     A signal raises :class:`RunInterrupted` once the checkpoint and run.json are written.
+    ``check_memory``: first raise :class:`~disph.memory.InsufficientMemory` (on every rank) if the
+    run's projected resident memory (:mod:`disph.memory`) exceeds what the machine has available.
     """
     ranks = RunRanks(getattr(sim, "comm", None))
+    if check_memory:
+        _check_memory(sim, ranks)
     # one timeline: every rank must stop at the same outputs (else the ranks' collectives part ways)
     ranks.check_same("run parameters (end time, output times, output folder, parameters)",
                      (plan.metadata, plan.t_end, list(plan.output_times), list(plan.sync_times), max_steps))

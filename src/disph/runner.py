@@ -100,14 +100,15 @@ def problem_plan(params: RunParameters, sim: Simulation) -> driver.RunPlan:
 
 
 def run_problem(params: RunParameters, progress: bool = True, restart: bool = False,
-                max_steps: int | None = None, comm=None, expect_problem: str | None = None) -> Path:
+                max_steps: int | None = None, comm=None, expect_problem: str | None = None,
+                check_memory: bool = True) -> Path:
     """Run a built-in problem with ``params`` (or continue it from its checkpoint with ``restart``:
     the parameters are the checkpoint's, the output folder ``params.output.directory``); write
     snapshots, checkpoints and run.json; return the output folder.
 
     ``comm``: the MPI communicator of a run over several ranks (:mod:`disph.parallel`), None for
     one process.  ``expect_problem``: with ``restart``, the problem the caller named; a checkpoint
-    of another problem is then refused.
+    of another problem is then refused.  ``check_memory``: see :func:`disph.driver.run`.
     SIGINT/SIGTERM end the run after the current step with a checkpoint and :class:`RunInterrupted`.
     """
     if restart:
@@ -132,4 +133,5 @@ def run_problem(params: RunParameters, progress: bool = True, restart: bool = Fa
         sim = simulation_for_problem(problem, params)
         if comm is not None and comm.size > 1:
             sim = distribute(sim, comm)
-    return driver.run(problem_plan(params, sim), sim, progress=progress, max_steps=max_steps)
+    return driver.run(problem_plan(params, sim), sim, progress=progress, max_steps=max_steps,
+                      check_memory=check_memory)
