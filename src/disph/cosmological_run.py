@@ -7,6 +7,7 @@ Units: kpc, km/s, Msun (``disph.units.ASTRO_UNITS``); times are EdS cosmic times
 from __future__ import annotations
 
 import dataclasses
+import json
 from dataclasses import field
 from pathlib import Path
 
@@ -270,12 +271,31 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
     """
     if restart:
         sim, config = restored_run(config.output, comm)
+        plan = santa_barbara_plan(config)
+        if _finished(sim, plan):
+            if comm is None or comm.rank == 0:
+                print(f"{config.output}: the run is finished (z = {config.z_end:g}, {sim.step_count} steps): "
+                      "nothing to continue, nothing rewritten")
+            return Path(config.output)
     else:
         ics, config = initial_conditions_for(config)
         sim = simulation_from_ics(ics, config)
         if comm is not None and comm.size > 1:
             sim = distribute(sim, comm)
-    return run(santa_barbara_plan(config), sim, progress=progress, max_steps=max_steps)
+        plan = santa_barbara_plan(config)
+    return run(plan, sim, progress=progress, max_steps=max_steps)
+
+
+def _finished(sim: Simulation, plan: RunPlan) -> bool:
+    """True when a restored run reached its end time and its run.json says it finished (a run
+    stopped by a signal after its last step has not written that yet: it is continued, which
+    writes it)."""
+    if sim.segment is not None or sim.time < plan.t_end - 1e-12 * max(1.0, abs(plan.t_end)):
+        return False
+    try:
+        return bool(json.loads((Path(plan.output) / "run.json").read_text())["summary"]["finished"])
+    except (OSError, ValueError, KeyError):
+        return False
 
 
 def config_from_run_parameters(params) -> SantaBarbaraConfig:
