@@ -27,8 +27,9 @@ from .cosmology import redshift_of_time
 from .ics.santa_barbara import SB_DEFAULTS
 from .parallel import DistributedSimulation, world
 from .parallel.comm import SerialCommunicator
+from .parallel.gravity import GatheredTreeGravity
 from .parallel.io import gather_arrays_by_id
-from .parallel.rows import subset
+from .parallel.launch import distribute
 from .parallel.run import check_unique_ids
 
 SPECIES_FIELDS = ("ids", "masses", "positions", "velocities", "potential", "softening", "time_bin")
@@ -36,31 +37,41 @@ GAS_FIELDS = (*SPECIES_FIELDS, "internal_energy", "density", "smoothing_length")
 """The fields :func:`gather_by_id` returns (the analysis' inputs: R200, M200, f_gas, energies)."""
 
 
-def santa_barbara_ranks(config: SantaBarbaraConfig, comm: SerialCommunicator | None = None):
+GRAVITY_KINDS = ("tree", "gathered")
+"""``tree``: the locally essential tree (the run's); ``gathered``: the one-process tree gravity
+of all particles on every rank (:class:`~disph.parallel.gravity.GatheredTreeGravity`, a check)."""
+
+
+def santa_barbara_ranks(config: SantaBarbaraConfig, comm: SerialCommunicator | None = None, gravity: str = "tree"):
     """(the :class:`DistributedSimulation` of this rank, ``config`` made consistent with its ICs).
 
-    Every rank makes (or reads) the same initial conditions and keeps every R-th particle of
-    each species; the first step re-distributes them along the Morton curve."""
+    Every rank makes (or reads) the same initial conditions, gives the gas the first guess of
+    its smoothing lengths that one process takes (the ICs have none) and keeps a slice of each
+    species (:func:`~disph.parallel.launch.distribute`, as ``disph santa-barbara`` under
+    ``mpirun``); the first step re-distributes them along the Morton curve.  ``gravity``: one
+    of :data:`GRAVITY_KINDS`."""
+    if gravity not in GRAVITY_KINDS:
+        raise ValueError(f"gravity = {gravity!r}: choose one of {GRAVITY_KINDS}")
     comm = world() if comm is None else comm
     ics, config = initial_conditions_for(config)
-    whole = simulation_from_ics(ics, config)
-    mine = [subset(s, np.flatnonzero(np.arange(len(s)) % comm.size == comm.rank)) for s in (whole.gas, whole.dm)]
-    sim = DistributedSimulation(mine[0], whole.hydro, time=whole.time, dm=mine[1], gravity=whole.gravity,
-                                timestep=whole.timestep, comm=comm)
+    sim = distribute(simulation_from_ics(ics, config), comm)
+    if gravity == "gathered":
+        sim.gravity = GatheredTreeGravity(sim.gravity.settings, comm)
     return sim, config
 
 
 def run_santa_barbara_ranks(config: SantaBarbaraConfig, comm: SerialCommunicator | None = None,
                             on_snapshot: Callable[[DistributedSimulation, int], None] | None = None,
                             max_steps: int | None = None,
-                            on_step: Callable[[DistributedSimulation], None] | None = None) -> DistributedSimulation:
+                            on_step: Callable[[DistributedSimulation], None] | None = None,
+                            gravity: str = "tree") -> DistributedSimulation:
     """Run one Santa Barbara simulation across the ranks of ``comm`` (default: MPI's world) to
     ``config.z_end`` (collective).  At every synchronisation point of the one-process plan
     (:func:`~disph.cosmological_run.santa_barbara_plan`) the softenings follow the schedule;
     at the k-th output redshift ``on_snapshot(sim, k)`` is called on every rank (the writer
-    gathers or writes collectively); ``on_step(sim)`` after every step.  Returns this rank's
-    simulation."""
-    sim, config = santa_barbara_ranks(config, comm)
+    gathers or writes collectively); ``on_step(sim)`` after every step; ``gravity``: see
+    :func:`santa_barbara_ranks`.  Returns this rank's simulation."""
+    sim, config = santa_barbara_ranks(config, comm, gravity)
     plan = santa_barbara_plan(config)
     times = sorted(set(float(t) for t in plan.output_times) | set(float(t) for t in plan.sync_times))
     snapshot_index = {float(t): k for k, t in enumerate(plan.output_times)}
@@ -129,6 +140,9 @@ def main(argv=None) -> int:
     parser.add_argument("--no-fast", dest="fast", action="store_false",
                         help="one step per particle for gravity and hydro (default: FAST, as the run's default)")
     parser.add_argument("--max-steps", type=int, default=None)
+    parser.add_argument("--gravity", choices=GRAVITY_KINDS, default="tree",
+                        help="tree: the locally essential tree; gathered: one process's tree gravity of all "
+                             "particles on every rank (a check of everything else)")
     parser.add_argument("--check-redshifts", type=float, nargs="*", default=[],
                         help="further output redshifts at which the IDs are checked across ranks")
     parser.add_argument("--progress", action="store_true", help="rank 0 reports every 100th step")
@@ -152,7 +166,7 @@ def main(argv=None) -> int:
                 print(f"step {s.step_count}: z = {plan_redshift(s.time):.3f}", file=sys.stderr, flush=True)
 
         sim = run_santa_barbara_ranks(config, comm, on_snapshot=check_ids, max_steps=args.max_steps,
-                                      on_step=progress if args.progress else None)
+                                      on_step=progress if args.progress else None, gravity=args.gravity)
         _write_result(args.out, sim, comm, len(checked))
     except Exception:  # noqa: BLE001 (any failure must stop every rank, never leave one waiting)
         print(f"rank {comm.rank}: {traceback.format_exc()}", file=sys.stderr, flush=True)

@@ -1,9 +1,11 @@
-"""The Santa Barbara cluster, 2 x 16^3 DISPH + FAST to z = 0, on two ranks against one process.
+"""The Santa Barbara cluster, 2 x 16^3 DISPH + FAST, on two ranks against one process.
 
-Gravity across ranks sums other trees (each rank's octree of its own particles), so the runs
-are not bitwise: they are compared to the one-process run within the one-process run's own
-scatter under a change of the tree's opening decisions and summation order (theta 0.5 ->
-0.49 / 0.51, gravity leaf size 8 -> 10; ``benchmarks/santa_barbara_ranks.py``, BENCHMARKS.md).
+With the one-process gravity on every rank, the first steps are bitwise those of one process
+(everything but the gravity tree is checked exactly).  With the run's own gravity across ranks
+(other trees: each rank's octree of its own particles) the runs are not bitwise: they are
+compared to z = 0 with the one-process run within the one-process run's own scatter under a
+change of the tree's opening decisions and summation order (theta 0.5 -> 0.49 / 0.51, gravity
+leaf size 8 -> 10; ``benchmarks/santa_barbara_ranks.py``, BENCHMARKS.md).
 """
 
 import subprocess
@@ -22,6 +24,7 @@ from .ranks import mpirun as _mpirun
 pytestmark = pytest.mark.slow  # two runs of a minute or more each (CI runs the slow tests too)
 
 CHECK_REDSHIFTS = (3.0, 1.0)  # besides z = 0: the ranks check the IDs at each of these outputs
+BITWISE_STEPS = 100
 
 # Eight one-process runs to z = 0 that differ only in theta (0.45, 0.49, 0.5, 0.51, 0.55), the
 # gravity leaf size (8, 10), the neighbour tolerance (8, 7.5) or the output redshifts (sync
@@ -30,9 +33,12 @@ CHECK_REDSHIFTS = (3.0, 1.0)  # besides z = 0: the ranks check the IDs at each o
 # differences among them:
 SCATTER = {"r200": 0.0093, "m200": 0.0218, "gas_fraction": 0.0307}
 ENERGY_SCATTER = 1.8e-3  # absolute, in dE/E
-# Two ranks (measured): R200 2,535.6 kpc, M200 9.334e14, f_gas 0.0837, dE/E 0.42233, |P| / sum m|v|
-# 0.04116: -1.0 %, -3.9 %, -3.1 % from this one-process run, below all eight (see BENCHMARKS.md).
-# Tolerance: twice the one-process scatter; momentum drift within 1 % of one process's.
+# Two ranks (measured, BENCHMARKS.md): R200 2,539.1 kpc, M200 9.334e14, f_gas 0.0837, dE/E 0.42233:
+# -0.8 %, -3.9 %, -3.1 % from this one-process run.  That is the locally essential tree alone (with
+# one process's gravity the two ranks give this run's cluster to five digits): with theta 0.49 /
+# 0.51 the two-rank cluster is +1.0 % / -2.0 % in M200, on both sides of one process, as the
+# one-process runs scatter.  Tolerance: twice the one-process scatter; momentum drift within 1 %
+# of one process's.
 
 
 def _momentum_ratio(gas, dm):
@@ -42,29 +48,55 @@ def _momentum_ratio(gas, dm):
                                                 for s in (gas, dm)))
 
 
-def _one_process(out):
+def _one_process(out, max_steps=None, keep_tree=True):
     config = SantaBarbaraConfig(grid_size=16, scheme="disph", output=str(out),
                                 output_redshifts=[*CHECK_REDSHIFTS, 0.0])
     ics, config = initial_conditions_for(config)
     sim = simulation_from_ics(ics, config)
-    run(santa_barbara_plan(config), sim, progress=False)
+    sim.solver.keep_tree = keep_tree  # False: a new hydro tree every step, as on the ranks
+    run(santa_barbara_plan(config), sim, progress=False, max_steps=max_steps)
     return sim, gather_by_id(sim.gas, GAS_FIELDS), gather_by_id(sim.dm, SPECIES_FIELDS)
 
 
-def test_two_ranks_reproduce_the_one_process_cluster(tmp_path):
+def _ranks_and_one_process(tmp_path, *options, max_steps=None, keep_tree=True):
+    """The two-rank run (``mpirun``, meanwhile the one-process run here): (its result file, the
+    one-process simulation and its particles by ID)."""
     out = tmp_path / "sb_r2.npz"
     command = [_mpirun(), "-n", "2", sys.executable, "-m", "disph.cosmological_ranks", "--grid-size", "16",
-               "--z-end", "0", "--check-redshifts", *(str(z) for z in CHECK_REDSHIFTS), "--out", str(out)]
+               "--z-end", "0", "--check-redshifts", *(str(z) for z in CHECK_REDSHIFTS), "--out", str(out),
+               *options, *(["--max-steps", str(max_steps)] if max_steps is not None else [])]
     log = tmp_path / "ranks.log"
     with log.open("w") as sink:
         ranks = subprocess.Popen(command, env=_environment(), stdout=sink, stderr=subprocess.STDOUT)
         try:
-            sim, gas, dm = _one_process(tmp_path / "one")  # meanwhile, the one-process run
+            one = _one_process(tmp_path / "one", max_steps, keep_tree)
             ranks.wait(timeout=1800)
         finally:
             ranks.kill()
     assert ranks.returncode == 0, log.read_text()
-    r = np.load(out)
+    return np.load(out), one
+
+
+def test_with_one_process_gravity_two_ranks_are_the_one_process_run_bitwise(tmp_path):
+    # Everything but the gravity tree is the one process's: the smoothing-length guess and
+    # solve, the ghosts, FAST's gravity offsets, the limiter across the domain edge, the step
+    # criteria, the softening schedule, the bins.  With the gravity of one process on every
+    # rank (--gravity gathered) and a new hydro tree every step in both, the first 100 steps
+    # (z = 63 -> 29) are the same bit for bit (measured: 300 steps, z = 7.6, too; later one
+    # ulp appears in a few densities, as the engine's open-box tree frame, the bounding cube of
+    # a rank's particles and ghosts, sums some neighbours in another order).
+    r, (sim, gas, dm) = _ranks_and_one_process(tmp_path, "--gravity", "gathered", max_steps=BITWISE_STEPS,
+                                               keep_tree=False)
+    assert int(r["steps"]) == sim.step_count == BITWISE_STEPS and float(r["time"]) == sim.time
+    for prefix, fields, one in (("gas", GAS_FIELDS, gas), ("dm", SPECIES_FIELDS, dm)):
+        for name in fields:
+            assert np.array_equal(r[f"{prefix}_{name}"], one[name]), (prefix, name)
+    # energies are summed over ranks in another order
+    np.testing.assert_allclose(r["energy"], [h.total_energy for h in sim.history], rtol=1e-12)
+
+
+def test_two_ranks_reproduce_the_one_process_cluster(tmp_path):
+    r, (sim, gas, dm) = _ranks_and_one_process(tmp_path)
     two = ({k: r[f"gas_{k}"] for k in GAS_FIELDS}, {k: r[f"dm_{k}"] for k in SPECIES_FIELDS})
     # never lost, never duplicated: checked across ranks at z = 3, 1 and 0, and the final sets
     # are exactly the one-process sets

@@ -196,3 +196,67 @@ class DistributedTreeGravity:
 
     def restore_tree_state(self, arrays: dict[str, np.ndarray], gas, dm) -> None:
         """Nothing to restore (see :meth:`tree_state`)."""
+
+
+class _Arrays:
+    """The gravity inputs and outputs of one species of all ranks (what TreeGravity reads and writes)."""
+
+    def __init__(self, ids, positions, masses, softening):
+        self.ids, self.positions, self.masses, self.softening = ids, positions, masses, softening
+        self.acceleration_gravity = np.zeros((ids.size, 3))
+        self.potential = np.zeros(ids.size)
+
+    def __len__(self) -> int:
+        return int(self.ids.size)
+
+
+class GatheredTreeGravity:
+    """The one-process gravity on every rank, for checks: each call gathers every rank's particles
+    (ID order within each species) and runs one :class:`~disph.gravity.TreeGravity`, kept tree
+    included, on all of them, then keeps this rank's targets' results.  Its forces are those of
+    one process (the tree is built from the Morton keys, whatever the input order), so a run
+    across ranks with it differs from one process only through the SPH and the timeline.
+    Every rank holds and walks all particles: a diagnostic, not a way to run large problems."""
+
+    def __init__(self, settings: TreeGravity, comm: SerialCommunicator):
+        self.settings = settings
+        self.comm = comm
+        self.exchanged: list[tuple[int, int]] = []
+        self._inner = TreeGravity(G=settings.G, theta=settings.theta, quadrupole=settings.quadrupole,
+                                  leaf_size=settings.leaf_size, group_size=settings.group_size,
+                                  rebuild_fraction=settings.rebuild_fraction, max_refreshes=settings.max_refreshes)
+
+    def _gathered(self, species, active) -> tuple[_Arrays, np.ndarray, np.ndarray]:
+        """(all ranks' particles of ``species`` in ID order, their target flags, where this rank's are)."""
+        n = len(species)
+        mask = np.zeros(n, dtype=np.bool_)
+        chosen = active_indices(active, n)
+        mask[np.arange(n) if chosen is None else chosen] = True
+        rows = np.column_stack([species.ids.astype(np.float64), species.positions, species.masses,
+                                species.softening, mask]) if n else np.zeros((0, 7))
+        rows, _counts = self.comm.allgatherv(np.ascontiguousarray(rows, dtype=np.float64))
+        ids = rows[:, 0].astype(np.int64)  # IDs below 2^53 are exact in float64
+        order = np.argsort(ids, kind="stable")
+        rows, ids = rows[order], ids[order]
+        everyone = _Arrays(ids, np.ascontiguousarray(rows[:, 1:4]), rows[:, 4].copy(), rows[:, 5].copy())
+        return everyone, rows[:, 6] > 0, np.searchsorted(ids, species.ids)
+
+    def compute(self, gas, dm, gas_active=None, dm_active=None) -> None:
+        """As :meth:`DistributedTreeGravity.compute` (collective)."""
+        species = [(s, a) for s, a in ((gas, gas_active), (dm, dm_active)) if s is not None]
+        gathered = [self._gathered(s, a) for s, a in species]
+        self._inner.compute(gathered[0][0], gathered[1][0] if len(gathered) > 1 else None,
+                            *(g[1] for g in gathered))
+        for (s, active), (everyone, _flags, mine) in zip(species, gathered):
+            rows = active_indices(active, len(s))
+            rows = np.arange(len(s)) if rows is None else rows
+            s.acceleration_gravity[rows] = everyone.acceleration_gravity[mine[rows]]
+            s.potential[rows] = everyone.potential[mine[rows]]
+        self.exchanged.append((sum(len(g[0]) for g in gathered), 0))
+
+    def tree_state(self, gas, dm) -> dict[str, np.ndarray]:
+        """Nothing for a checkpoint (its kept tree follows the gathered order, not this rank's)."""
+        return {}
+
+    def restore_tree_state(self, arrays: dict[str, np.ndarray], gas, dm) -> None:
+        """Nothing to restore (see :meth:`tree_state`)."""
