@@ -23,7 +23,7 @@ from disph.io.snapshot import write_initial_conditions
 
 H = 0.5
 BOX_KPC = 64000.0  # comoving
-Z_END = 30.0  # 108 steps from z = 63 at 2 x 16^3 (z = 10 takes 264 steps: the same check, 2.4x the cost)
+Z_END = 30.0  # 57 steps from z = 63 at 2 x 16^3 (108 when the largest bin was a quarter segment)
 
 
 def _to_gadget(ics):
@@ -93,7 +93,7 @@ def test_run_from_gadget_file_matches_builtin_run(builtin, tmp_path):
     expected, got = _final_state(straight), _final_state(tmp_path / "file" / "disph")
     folders = (straight, tmp_path / "file" / "disph")
     steps = [json.loads((folder / "run.json").read_text())["summary"]["steps"] for folder in folders]
-    assert steps[0] == steps[1] >= 100
+    assert steps[0] == steps[1] >= 50  # z = 63 to Z_END: 57 steps, everyone in the largest bin
     assert sorted(expected) == sorted(got)
     # Not bitwise: the GADGET units (x/a + centre in kpc/h, v - H r) round 14 % of the IC coordinates
     # by one ulp (2e-16 of the largest).  The same time bins everywhere (exact) and differences

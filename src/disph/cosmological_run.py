@@ -213,10 +213,26 @@ def _output_schedule(config: SantaBarbaraConfig, h: float) -> tuple[list[float],
     redshifts = [z for z in redshifts if config.z_end <= z <= config.z_start]
     output_times = [float(cosmology.cosmic_time(z, h)) for z in redshifts]
     t_end = float(cosmology.cosmic_time(config.z_end, h))
-    # Short segments keep the step ceiling (a fraction of cosmic time) current: about 25 per e-fold.
     t_start = float(cosmology.cosmic_time(config.z_start, h))
-    grid = np.exp(np.arange(np.log(t_start), np.log(t_end), 0.04))[1:]
+    grid = np.exp(np.arange(np.log(t_start), np.log(t_end), segment_log_length(config.max_step_fraction)))[1:]
     return output_times, [float(t) for t in grid], t_end
+
+
+# Longest synchronisation segment, Delta ln t: short segments keep the step ceiling f t current
+# (it is evaluated at each segment's start) and the softening schedule close to continuous.
+_LONGEST_SEGMENT = 0.04
+
+
+def segment_log_length(max_step_fraction: float) -> float:
+    """Delta ln t of the synchronisation grid for the step ceiling Delta t <= f t (theory.md §7.2).
+
+    Steps are power-of-two fractions of a segment (theory.md §7.3), so a segment of Delta ln t =
+    0.04 (Delta t = 0.0408 t) allowed at most a quarter segment, 0.0102 t: half the ceiling of
+    f = 0.02.  A segment of two ceilings, t_stop = t_start (1 + 2 f (1 - 1e-6)), makes the largest
+    bin (half a segment) the ceiling itself; it is used while it is no longer than 0.04, about 25
+    segments per e-fold (f <= 0.0204), else 0.04 (the largest bin is then below the ceiling).
+    """
+    return min(float(np.log1p(2.0 * max_step_fraction * (1.0 - 1e-6))), _LONGEST_SEGMENT)
 
 
 def santa_barbara_plan(config: SantaBarbaraConfig) -> RunPlan:
