@@ -24,6 +24,7 @@ decisions and another summation order: tests/parallel/test_gravity_ranks.py meas
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 
 import numba as nb
@@ -222,9 +223,7 @@ class GatheredTreeGravity:
         self.settings = settings
         self.comm = comm
         self.exchanged: list[tuple[int, int]] = []
-        self._inner = TreeGravity(G=settings.G, theta=settings.theta, quadrupole=settings.quadrupole,
-                                  leaf_size=settings.leaf_size, group_size=settings.group_size,
-                                  rebuild_fraction=settings.rebuild_fraction, max_refreshes=settings.max_refreshes)
+        self._inner = dataclasses.replace(settings)  # the same settings, a kept tree of its own
 
     def _gathered(self, species, active) -> tuple[_Arrays, np.ndarray, np.ndarray]:
         """(all ranks' particles of ``species`` in ID order, their target flags, where this rank's are)."""
