@@ -37,9 +37,9 @@ ENERGY_SCATTER = 1.7e-3  # absolute, in dE/E
 # 0.04123: -1.9 %, -5.4 %, -4.6 % from the theta = 0.5 one-process run, M200 outside twice the
 # scatter.  That is the locally essential tree alone (with one process's gravity on every rank the
 # two ranks give one process's cluster to five digits, and the LET's forces are as accurate as one
-# process's against direct summation), and not a bias of it: on two ranks theta = 0.49 / 0.51
-# give M200 +0.9 % / -0.4 %, inside the one-process range.  Tolerance: twice the one-process
-# scatter; momentum drift within 1 % of one process's.
+# process's against direct summation), and not a bias of it: two ranks with theta 0.49 / 0.51
+# or rotated ICs, and three ranks, give M200 -0.4 % to +1.3 % (one-process runs: -1.3 % to +0.9 %).
+# Tolerance: twice the one-process scatter; momentum drift within 1 % of one process's.
 
 
 def _momentum_ratio(gas, dm):
