@@ -83,9 +83,10 @@ def test_with_one_process_gravity_two_ranks_are_the_one_process_run_bitwise(tmp_
     # solve, the ghosts, FAST's gravity offsets, the limiter across the domain edge, the step
     # criteria, the softening schedule, the bins.  With the gravity of one process on every
     # rank (--gravity gathered) and a new hydro tree every step in both, the first 100 steps
-    # (z = 63 -> 29) are the same bit for bit (measured: 300 steps, z = 7.6, too; later one
-    # ulp appears in a few densities, as the engine's open-box tree frame, the bounding cube of
-    # a rank's particles and ghosts, sums some neighbours in another order).
+    # are the same bit for bit (measured with the earlier segments of Delta ln t = 0.04: 300
+    # steps, z = 63 -> 7.6; later round-off appears in a few densities, as the engine's open-box
+    # tree frame, the bounding cube of a rank's particles and ghosts, sums some neighbours in
+    # another order).
     r, (sim, gas, dm) = _ranks_and_one_process(tmp_path, "--gravity", "gathered", max_steps=BITWISE_STEPS,
                                                keep_tree=False)
     assert int(r["steps"]) == sim.step_count == BITWISE_STEPS and float(r["time"]) == sim.time
