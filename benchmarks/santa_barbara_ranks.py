@@ -59,13 +59,16 @@ def one_process(redshifts: list[float], theta: float, leaf_size: int, out: Path)
     return results
 
 
-def ranks(z_end: float, count: int, out: Path) -> dict:
-    """{z_end: summary} of the job on ``count`` ranks."""
+def ranks(redshifts: list[float], count: int, out: Path) -> dict:
+    """{z_end: summary} of the job on ``count`` ranks, with the one-process runs' outputs (the same
+    synchronisation points) and the IDs checked at each."""
+    z_end = redshifts[-1]
     env = dict(os.environ, NUMBA_NUM_THREADS="1")
     launcher = shutil.which("mpirun") or shutil.which("mpiexec")
     start = time.perf_counter()
     subprocess.run([launcher, "-n", str(count), sys.executable, "-m", "disph.cosmological_ranks", "--z-end",
-                    str(z_end), "--out", str(out)], env=env, check=True)
+                    str(z_end), "--check-redshifts", *(str(z) for z in redshifts[:-1]), "--out", str(out)],
+                   env=env, check=True)
     wall = time.perf_counter() - start
     r = np.load(out)
     gas = {k: r[f"gas_{k}"] for k in GAS_FIELDS}
@@ -87,7 +90,7 @@ def main() -> None:
                                                                    Path(tmp) / variant)
             print(json.dumps(results), flush=True)
         if args.ranks:
-            results[f"R={args.ranks}"] = ranks(args.redshifts[-1], args.ranks, Path(tmp) / "ranks.npz")
+            results[f"R={args.ranks}"] = ranks(args.redshifts, args.ranks, Path(tmp) / "ranks.npz")
     singles = [v for k, v in results.items() if k.startswith("R=1")]
     spread = {z: {q: max(abs(a[z][q] / b[z][q] - 1) for a in singles for b in singles)
                   for q in ("r200", "m200", "gas_fraction")} for z in (singles[0] if singles else {})}
