@@ -7,6 +7,7 @@ Units: kpc, km/s, Msun (``disph.units.ASTRO_UNITS``); times are EdS cosmic times
 from __future__ import annotations
 
 import dataclasses
+import json
 from dataclasses import field
 from pathlib import Path
 
@@ -212,10 +213,26 @@ def _output_schedule(config: SantaBarbaraConfig, h: float) -> tuple[list[float],
     redshifts = [z for z in redshifts if config.z_end <= z <= config.z_start]
     output_times = [float(cosmology.cosmic_time(z, h)) for z in redshifts]
     t_end = float(cosmology.cosmic_time(config.z_end, h))
-    # Short segments keep the step ceiling (a fraction of cosmic time) current: about 25 per e-fold.
     t_start = float(cosmology.cosmic_time(config.z_start, h))
-    grid = np.exp(np.arange(np.log(t_start), np.log(t_end), 0.04))[1:]
+    grid = np.exp(np.arange(np.log(t_start), np.log(t_end), segment_log_length(config.max_step_fraction)))[1:]
     return output_times, [float(t) for t in grid], t_end
+
+
+# Longest synchronisation segment, Delta ln t: short segments keep the step ceiling f t current
+# (it is evaluated at each segment's start) and the softening schedule close to continuous.
+_LONGEST_SEGMENT = 0.04
+
+
+def segment_log_length(max_step_fraction: float) -> float:
+    """Delta ln t of the synchronisation grid for the step ceiling Delta t <= f t (theory.md §7.2).
+
+    Steps are power-of-two fractions of a segment (theory.md §7.3), so a segment of Delta ln t =
+    0.04 (Delta t = 0.0408 t) allowed at most a quarter segment, 0.0102 t: half the ceiling of
+    f = 0.02.  A segment of two ceilings, t_stop = t_start (1 + 2 f (1 - 1e-6)), makes the largest
+    bin (half a segment) the ceiling itself; it is used while it is no longer than 0.04, about 25
+    segments per e-fold (f <= 0.0204), else 0.04 (the largest bin is then below the ceiling).
+    """
+    return min(float(np.log1p(2.0 * max_step_fraction * (1.0 - 1e-6))), _LONGEST_SEGMENT)
 
 
 def santa_barbara_plan(config: SantaBarbaraConfig) -> RunPlan:
@@ -271,12 +288,31 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
     """
     if restart:
         sim, config = restored_run(config.output, comm)
+        plan = santa_barbara_plan(config)
+        if _finished(sim, plan):
+            if comm is None or comm.rank == 0:
+                print(f"{config.output}: the run is finished (z = {config.z_end:g}, {sim.step_count} steps): "
+                      "nothing to continue, nothing rewritten")
+            return Path(config.output)
     else:
         ics, config = initial_conditions_for(config)
         sim = simulation_from_ics(ics, config)
         if comm is not None and comm.size > 1:
             sim = distribute(sim, comm)
-    return run(santa_barbara_plan(config), sim, progress=progress, max_steps=max_steps, check_memory=check_memory)
+        plan = santa_barbara_plan(config)
+    return run(plan, sim, progress=progress, max_steps=max_steps, check_memory=check_memory)
+
+
+def _finished(sim: Simulation, plan: RunPlan) -> bool:
+    """True when a restored run reached its end time and its run.json says it finished (a run
+    stopped by a signal after its last step has not written that yet: it is continued, which
+    writes it)."""
+    if sim.segment is not None or sim.time < plan.t_end - 1e-12 * max(1.0, abs(plan.t_end)):
+        return False
+    try:
+        return bool(json.loads((Path(plan.output) / "run.json").read_text())["summary"]["finished"])
+    except (OSError, ValueError, KeyError):
+        return False
 
 
 def config_from_run_parameters(params) -> SantaBarbaraConfig:
