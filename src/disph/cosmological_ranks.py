@@ -22,6 +22,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .analysis import GasParticles, ParticleSpecies, Snapshot, find_cluster
+from .analysis.halo import background_density, shrinking_sphere_centre, spherical_overdensity
 from .cosmological_run import SantaBarbaraConfig, initial_conditions_for, santa_barbara_plan, simulation_from_ics
 from .cosmology import redshift_of_time
 from .ics.santa_barbara import SB_DEFAULTS
@@ -92,10 +93,14 @@ def gather_by_id(species, fields, comm: SerialCommunicator | None = None) -> dic
     return gather_arrays_by_id(species, SerialCommunicator() if comm is None else comm, fields)
 
 
-def cluster_summary(gas: dict[str, np.ndarray], dm: dict[str, np.ndarray], redshift: float) -> dict[str, float]:
+def cluster_summary(gas: dict[str, np.ndarray], dm: dict[str, np.ndarray], redshift: float,
+                    centre: str = "minimum-energy") -> dict[str, float]:
     """R200 [kpc], M200 [Msun] and f_gas (seed §3.3, :func:`disph.analysis.find_cluster`) of the
     particles ``gas`` and ``dm`` (the fields of :data:`GAS_FIELDS` / :data:`SPECIES_FIELDS`),
-    the centre taken at the lowest 1/2 v^2 + phi of the stored potentials."""
+    about the centre the seed takes, the lowest 1/2 v^2 + phi of the stored potentials
+    (``centre="minimum-energy"``), or about the shrinking-sphere centre of all particles
+    (``"shrinking-sphere"``, :func:`disph.analysis.halo.shrinking_sphere_centre`: a mean over
+    many particles, which does not jump between the cores of a merger as one particle can)."""
     def species(cls, arrays, **extra):
         return cls(positions=arrays["positions"], velocities=arrays["velocities"], masses=arrays["masses"],
                    particle_ids=arrays["ids"], potential=arrays["potential"], softening=arrays["softening"], **extra)
@@ -103,8 +108,17 @@ def cluster_summary(gas: dict[str, np.ndarray], dm: dict[str, np.ndarray], redsh
     snap = Snapshot(gas=species(GasParticles, gas, internal_energy=gas["internal_energy"],
                                       density=gas["density"]), dm=species(ParticleSpecies, dm),
                     redshift=float(redshift), scale_factor=1.0 / (1.0 + float(redshift)))
-    cluster = find_cluster(snap)
-    return {"r200": float(cluster.r200), "m200": float(cluster.m200), "gas_fraction": float(cluster.gas_fraction)}
+    if centre == "minimum-energy":
+        cluster = find_cluster(snap)
+        return {"r200": float(cluster.r200), "m200": float(cluster.m200), "gas_fraction": float(cluster.gas_fraction)}
+    if centre != "shrinking-sphere":
+        raise ValueError(f"cluster_summary: centre {centre!r} is not 'minimum-energy' or 'shrinking-sphere'")
+    combined = snap.combined()
+    x, m = combined["positions"], combined["masses"]
+    distances = np.sqrt(((x - shrinking_sphere_centre(x, m)) ** 2).sum(axis=1))
+    r200, m200, _ = spherical_overdensity(distances, m, 200.0 * background_density(snap.redshift, snap.h,
+                                                                                   snap.omega_matter))
+    return {"r200": r200, "m200": m200, "gas_fraction": float(m[combined["is_gas"] & (distances < r200)].sum() / m200)}
 
 
 def _write_result(path: str, sim: DistributedSimulation, comm: SerialCommunicator, id_checks: int) -> None:

@@ -159,3 +159,20 @@ def test_r200_undefined_gives_nan_with_warning():
     with pytest.warns(AnalysisWarning, match="outermost"):
         info = find_cluster(make_snapshot(None, dm))
     assert math.isnan(info.r200)
+
+
+def test_shrinking_sphere_centre_finds_the_heavier_of_two_clumps():
+    from disph.analysis.halo import shrinking_sphere_centre
+
+    rng = np.random.default_rng(7)
+    heavy = rng.normal(0.0, 50.0, (3000, 3)) + [400.0, 0.0, 0.0]  # kpc
+    light = rng.normal(0.0, 50.0, (1000, 3)) + [-400.0, 0.0, 0.0]
+    background = rng.uniform(-3000.0, 3000.0, (2000, 3))
+    x = np.vstack([heavy, light, background])
+    centre = shrinking_sphere_centre(x, np.ones(len(x)))
+    # the last sphere holds ~200 points of the clump (sd 50 kpc): their mean is within a few kpc
+    # of its centre; the background and the light clump pull only the first, large spheres
+    assert np.linalg.norm(centre - [400.0, 0.0, 0.0]) < 10.0
+    # equal masses at the light clump's particles weighed 4x: it becomes the heavier one
+    weights = np.r_[np.ones(3000), 4.0 * np.ones(1000), np.ones(2000)]
+    assert np.linalg.norm(shrinking_sphere_centre(x, weights) - [-400.0, 0.0, 0.0]) < 10.0

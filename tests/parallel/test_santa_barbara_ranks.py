@@ -28,17 +28,21 @@ BITWISE_STEPS = 100
 
 # Nine one-process runs to z = 0 (outputs at z = 3, 1, 0) that differ only in the gravity tree's
 # approximation: theta (0.45, 0.49, 0.5, 0.51, 0.55), its leaf size (8, 10), the ICs rotated by 30
-# or 70 degrees (the same physics, other cells), or in the neighbour tolerance (8, 7.5), span
-# (BENCHMARKS.md): R200 2,552.9-2,587.5 kpc, M200 9.649e14-9.867e14 Msun, f_gas 0.0839-0.0894,
-# dE/E 0.41383-0.41549, |P| / sum m|v| 0.04110-0.04116.  Largest relative differences among them:
-SCATTER = {"r200": 0.0136, "m200": 0.0226, "gas_fraction": 0.0658}
+# or 70 degrees (the same physics, other cells), or in the neighbour tolerance (8, 7.5) (BENCHMARKS.md).
+# About the seed's centre, the lowest-energy particle, they span R200 2,552.9-2,587.5 kpc, M200
+# 9.649e14-9.867e14 Msun, f_gas 0.0839-0.0894: that one particle sits in either core of the
+# merging cluster (it lies 85-660 kpc from the shrinking-sphere centre in these runs), so the
+# cluster is compared about the shrinking-sphere centre, a mean over many particles
+# (cluster_summary(..., centre="shrinking-sphere")), about which the nine span R200
+# 2,566.0-2,617.7 kpc, M200 9.702e14-9.840e14 Msun, f_gas 0.0886-0.0903, dE/E 0.41383-0.41549,
+# |P| / sum m|v| 0.04110-0.04116.  Largest relative differences among them:
+SCATTER = {"r200": 0.0202, "m200": 0.0142, "gas_fraction": 0.0186}
 ENERGY_SCATTER = 1.7e-3  # absolute, in dE/E
-# Two ranks (measured): R200 2,521.0 kpc, M200 9.254e14, f_gas 0.0845, dE/E 0.41417, |P| / sum m|v|
-# 0.04123: -1.9 %, -5.4 %, -4.6 % from the theta = 0.5 one-process run, M200 outside twice the
-# scatter.  That is the locally essential tree alone (with one process's gravity on every rank the
-# two ranks give one process's cluster to five digits, and the LET's forces are as accurate as one
-# process's against direct summation), and not a bias of it: two ranks with theta 0.49 / 0.51
-# or rotated ICs, and three ranks, give M200 -0.4 % to +1.3 % (one-process runs: -1.3 % to +0.9 %).
+# Two ranks (measured, theta = 0.5): -0.24 %, +0.36 %, -0.87 % from the theta = 0.5 one-process run
+# about the shrinking-sphere centre; about the lowest-energy particle -1.9 %, -5.4 %, -4.6 % (its
+# particle in the other core).  Five more runs across ranks (two ranks with theta 0.49 / 0.51 or the
+# ICs rotated, three ranks) lie within -0.5 %..+1.3 % (R200), +0.5 %..+1.3 % (M200), -2.6 %..+0.1 %
+# (f_gas) about the shrinking-sphere centre.
 # Tolerance: twice the one-process scatter; momentum drift within 1 % of one process's.
 
 
@@ -124,11 +128,9 @@ def test_two_ranks_to_z0_keep_every_particle_and_conserve_as_one_process(to_z0):
     assert abs(_momentum_ratio(*two) / _momentum_ratio(gas, dm) - 1.0) <= 0.01
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="measured: the theta = 0.5 two-rank cluster's M200 is 5.4 % below one process's, "
-                          "twice the one-process scatter is 4.5 % (see the comment at SCATTER); R200, f_gas within")
 def test_two_ranks_reproduce_the_one_process_cluster(to_z0):
     _r, two, _sim, gas, dm = to_z0
-    one_cluster, two_cluster = cluster_summary(gas, dm, 0.0), cluster_summary(*two, 0.0)
+    one_cluster = cluster_summary(gas, dm, 0.0, centre="shrinking-sphere")
+    two_cluster = cluster_summary(*two, 0.0, centre="shrinking-sphere")
     for name, scatter in SCATTER.items():
         assert abs(two_cluster[name] / one_cluster[name] - 1.0) <= 2.0 * scatter, (name, one_cluster, two_cluster)

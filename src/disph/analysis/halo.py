@@ -106,6 +106,25 @@ def spherical_overdensity(distances, masses, threshold_density: float, min_parti
     return float(r[k]), float(enclosed[k - 1]), order
 
 
+def shrinking_sphere_centre(positions: np.ndarray, masses: np.ndarray, shrink: float = 0.9,
+                            min_particles: int = 200) -> np.ndarray:
+    """Centre of the densest region by shrinking spheres (Power et al. 2003), kpc: the centre of
+    mass of all particles, then again and again of those within ``shrink`` times the last radius
+    of the last centre (the first radius: the farthest particle), until fewer than
+    ``min_particles`` remain.  Unlike the lowest-energy particle it is a mean over many
+    particles, so it does not jump between the cores of two merging clumps."""
+    x = np.asarray(positions, dtype=np.float64)
+    m = np.asarray(masses, dtype=np.float64)
+    centre = (m[:, None] * x).sum(axis=0) / m.sum()
+    radius = float(np.sqrt(((x - centre) ** 2).sum(axis=1)).max())
+    while True:
+        radius *= shrink
+        inside = ((x - centre) ** 2).sum(axis=1) < radius * radius
+        if np.count_nonzero(inside) < min_particles:
+            return centre
+        centre = (m[inside, None] * x[inside]).sum(axis=0) / m[inside].sum()
+
+
 def density_weighted_centre(positions: np.ndarray, densities: np.ndarray) -> np.ndarray:
     """Seed Eq. 6: x_c = sum rho_j x_j / sum rho_j (kpc)."""
     if positions.shape[0] == 0:
