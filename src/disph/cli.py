@@ -376,12 +376,33 @@ def _santa_barbara_configs(args):
     return configs
 
 
+def _check_restart_options(args, configs) -> None:
+    """With --restart a run continues with its checkpoint's parameters: an option given on the
+    command line that differs from them is refused (never silently ignored)."""
+    from .driver import CHECKPOINT_NAME, load_run_metadata
+
+    given = {k: v for k, v in (("grid_size", args.grid_size), ("seed", args.seed), ("z_end", args.z_end),
+                               ("softening_grid_size", args.softening_grid_size)) if v is not None}
+    for config in configs:
+        if not given or not (Path(config.output) / CHECKPOINT_NAME).exists():
+            continue  # nothing to compare (a missing checkpoint is reported by the restart itself)
+        metadata = load_run_metadata(config.output)
+        stored = metadata.get("parameters", metadata.get("config", {}))
+        for key, value in given.items():
+            if key in stored and stored[key] != value:
+                raise ValueError(f"--restart: {config.output} continues its checkpoint's parameters ({key} = "
+                                 f"{stored[key]!r}); --{key.replace('_', '-')} {value!r} differs: leave it out, or "
+                                 "start a new run in another --output")
+
+
 def _cmd_santa_barbara(args) -> int:
     from .cosmological_run import run_santa_barbara
     from .ics.santa_barbara import describe_peak
     from .interrupts import RunInterrupted
 
     configs = _santa_barbara_configs(args)
+    if args.restart:
+        _check_restart_options(args, configs)
     comm = args.comm
     first = comm is None or comm.rank == 0
     runs = []
