@@ -1,6 +1,13 @@
 """Results do not depend on the numba cache state: a run in a process that compiles every
 kernel afresh and a run in a process that loads them from that cache agree bitwise
-(gravity walk, hydro loops, integrator; a tiny Evrard collapse with block steps)."""
+(gravity walk, hydro loops, integrator; a tiny Evrard collapse with block steps).
+
+The probe gives the particles their supports (the kernel reach of ~128 neighbours at the
+initial density rho = 1/(2 pi r)) and accepts any neighbour count from 1 to 255, so the
+smoothing-length solver never runs: it is the costliest kernel to compile (35 s CPU of the
+fresh process's 96 s, measured) and adds nothing to what this test shows.  The supports
+still follow the density between evaluations (the predictor), and the probe counts 50-131
+neighbours (measured)."""
 
 import os
 import subprocess
@@ -15,10 +22,15 @@ import numpy as np
 from disph.gravity.solver import TreeGravity
 from disph.hydro.engine import HydroConfig
 from disph.ics.problems import evrard_collapse
+from disph.neighbours import NeighbourSettings
 from disph.simulation import Simulation, TimeSettings
 
 problem = evrard_collapse(10)
-sim = Simulation(problem.gas, HydroConfig(scheme="disph"), gravity=TreeGravity(G=1.0),
+gas = problem.gas
+radius = np.linalg.norm(gas.positions, axis=1)
+gas.smoothing_length[:] = (3.0 * 128.0 * gas.masses * radius / 2.0) ** (1.0 / 3.0)  # 4 pi H^3 rho / 3 = 128 m
+neighbours = NeighbourSettings(target=128.0, tolerance=127.0)
+sim = Simulation(gas, HydroConfig(scheme="disph", neighbours=neighbours), gravity=TreeGravity(G=1.0),
                  timestep=TimeSettings(individual=True))
 sim.run(3.0, max_steps=25)
 digest = hashlib.sha256()
