@@ -158,3 +158,28 @@ def test_sigterm_to_mpirun_writes_a_final_checkpoint(tmp_path):
     summary = _summary(out)
     assert not summary["finished"] and summary["steps"] >= 0 and summary["particles"] == 7200
     assert driver.load_run_metadata(out)["kind"] == "problem"
+
+
+def test_santa_barbara_job_under_mpirun_writes_one_snapshot_with_every_particle(tmp_path):
+    # `mpirun -n 2 disph santa-barbara`: the main job's command across ranks, 2 x 16^3 DISPH from
+    # z = 63 to 58 (a few steps; the cluster comparison of the ranks is
+    # test_santa_barbara_ranks.py's). One file per snapshot, rank 0's, with every ID once.
+    import h5py
+    import numpy as np
+
+    from disph.cosmological_run import SantaBarbaraConfig, initial_conditions_for
+
+    out, params = tmp_path / "sb", tmp_path / "sb.toml"
+    params.write_text("[santa_barbara]\nz_end = 58.0\noutput_redshifts = [60.0, 58.0]\n")
+    done = run_ranks(2, "-m", "disph.cli", "santa-barbara", "--schemes", "disph", "--params", str(params),
+                     "--output", str(out), "--no-analysis", "--quiet")
+    assert done.returncode == 0, done.stderr
+    ics, _ = initial_conditions_for(SantaBarbaraConfig(grid_size=16, scheme="disph", z_end=58.0))
+    snapshots = sorted((out / "disph").glob("snapshot_*.hdf5"))
+    assert len(snapshots) == 2 and not list((out / "disph").glob("*.tmp*"))
+    with h5py.File(snapshots[-1], "r") as f:
+        assert abs(float(np.ravel(f["Header"].attrs["Redshift"])[0]) - 58.0) < 1e-9
+        for group, ids in (("PartType0", ics.gas_ids), ("PartType1", ics.dm_ids)):
+            written = f[group]["ParticleIDs"][...]
+            assert np.array_equal(written, np.sort(ids))  # ID order, none lost or duplicated
+    assert _summary(out / "disph")["finished"]
