@@ -341,6 +341,13 @@ def _parse_scheme_entry(entry: str) -> tuple[str, float | None]:
     return _check_option("santa_barbara", "scheme", scheme, f"--schemes {entry}"), alpha
 
 
+def _santa_barbara_options(args) -> dict:
+    """The [santa_barbara] keys given as command-line options (those not given left out)."""
+    given = (("grid_size", args.grid_size), ("seed", args.seed), ("z_end", args.z_end),
+             ("softening_grid_size", args.softening_grid_size))
+    return {key: value for key, value in given if value is not None}
+
+
 def _santa_barbara_configs(args):
 
     from .config import PARAMETER_SPECS, check_table
@@ -364,9 +371,7 @@ def _santa_barbara_configs(args):
         scheme, alpha = _parse_scheme_entry(entry)
         # command-line options override the parameter file, which overrides the defaults
         overrides = {k: _check_option("santa_barbara", k, v, "--" + k.replace("_", "-"))
-                     for k, v in (("grid_size", args.grid_size), ("seed", args.seed), ("z_end", args.z_end),
-                                  ("softening_grid_size", args.softening_grid_size))
-                     if v is not None}
+                     for k, v in _santa_barbara_options(args).items()}
         if ics_file is not None:
             overrides.update(ics=ics_file, ics_options=ics_options)
         values = {**base, **overrides, "scheme": scheme, "conductivity_alpha_max": alpha}
@@ -381,8 +386,7 @@ def _check_restart_options(args, configs) -> None:
     command line that differs from them is refused (never silently ignored)."""
     from .driver import CHECKPOINT_NAME, load_run_metadata
 
-    given = {k: v for k, v in (("grid_size", args.grid_size), ("seed", args.seed), ("z_end", args.z_end),
-                               ("softening_grid_size", args.softening_grid_size)) if v is not None}
+    given = _santa_barbara_options(args)
     for config in configs:
         if not given or not (Path(config.output) / CHECKPOINT_NAME).exists():
             continue  # nothing to compare (a missing checkpoint is reported by the restart itself)

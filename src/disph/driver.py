@@ -119,7 +119,12 @@ def load_run_metadata(output) -> dict:
 
 def checkpoint_kind(output) -> str | None:
     """The kind of run (the ``kind`` of its metadata) whose checkpoint is in ``output``."""
-    metadata = load_run_metadata(output)
+    return metadata_kind(load_run_metadata(output))
+
+
+def metadata_kind(metadata: dict) -> str | None:
+    """The kind of run of checkpoint ``metadata`` (a checkpoint written before the one driver has
+    ``config`` and no ``kind``: a cosmological run)."""
     return metadata.get("kind", "cosmological" if "config" in metadata else None)
 
 

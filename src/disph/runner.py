@@ -114,11 +114,11 @@ def run_problem(params: RunParameters, progress: bool = True, restart: bool = Fa
     if restart:
         directory = params.output.directory
         checkpoint = f"{directory}/{driver.CHECKPOINT_NAME}"
-        kind = driver.checkpoint_kind(directory)
+        saved = driver.load_run_metadata(directory)
+        kind = driver.metadata_kind(saved)
         if kind != RUN_KIND:
             raise ValueError(f"--restart: {checkpoint} is not a checkpoint of a built-in problem (kind {kind!r}; an "
                              "IC-file run continues with --ics FILE --restart)")
-        saved = driver.load_run_metadata(directory)
         saved_problem = saved["parameters"]["problem"]["name"]
         if expect_problem is not None and expect_problem != saved_problem:
             raise ValueError(f"--restart: {checkpoint} is a checkpoint of problem {saved_problem!r}, not "
