@@ -107,6 +107,74 @@ def test_smoothing_lengths_from_no_guess_take_one_pass_on_the_sod_ics():
     assert brute.min() >= 120
 
 
+def nearest_image_r2(x, i, box):
+    """r_ij^2 from particle i to every particle with the solver's operations: per dimension
+    s = x_i - x_j, minus L if s > L/2, plus L if s < -L/2; r^2 = s_0^2 + s_1^2 + s_2^2 in that order."""
+    s = x[i] - x
+    for d in range(3):
+        s[:, d] = np.where(s[:, d] > 0.5 * box[d], s[:, d] - box[d],
+                           np.where(s[:, d] < -0.5 * box[d], s[:, d] + box[d], s[:, d]))
+    return s[:, 0] * s[:, 0] + s[:, 1] * s[:, 1] + s[:, 2] * s[:, 2]
+
+
+@pytest.mark.parametrize("guess_factor", [10.0, 0.1])
+def test_a_bad_guess_lands_exactly_between_the_128th_and_129th_neighbour(guess_factor):
+    """theory.md §1.4: from a first guess 10x too large (the search radius then reaches half the
+    short sides of the box) or 10x too small (the search grows over several passes), every H is
+    the midpoint of the 128th and 129th nearest distances of a brute-force scan, to the bit:
+    narrowing the candidates per particle group drops none of them.  The box is long and thin
+    (0.4 across, H ~ 0.1), so about a third of the leaves search too close to half the box for
+    the narrowing and scan their whole list; the result does not depend on the tree order."""
+    from disph.tree import identity_order
+
+    rng = np.random.default_rng(21)
+    box = np.array([1.0, 0.4, 0.4])
+    n = 4000
+    x = rng.random((n, 3)) * box
+    tree = build_octree(x, 3, True, box, leaf_size=64)
+    spacing_h = (128.0 / (4.0 / 3.0 * np.pi * n / box.prod())) ** (1.0 / 3.0)
+    h = np.full(n, guess_factor * spacing_h)
+    counts = solve_smoothing_lengths(tree, x, h, NeighbourSettings())
+    assert (counts == 128).all()
+    for i in np.random.default_rng(1).choice(n, 300, replace=False):
+        r2 = np.sort(nearest_image_r2(x, i, box))  # i itself (r = 0) is its first neighbour
+        assert h[i] == 0.5 * (np.sqrt(r2[127]) + np.sqrt(r2[128]))
+    # the same particles in tree order, the same bits
+    x_sorted = np.ascontiguousarray(x[tree.order])
+    h_sorted = np.full(n, guess_factor * spacing_h)
+    solve_smoothing_lengths(identity_order(tree), x_sorted, h_sorted, NeighbourSettings())
+    assert np.array_equal(h_sorted, h[tree.order])
+
+
+def test_a_few_pending_particles_get_the_h_of_a_full_solve():
+    """Fewer than SERIAL_LIST_LEAVES leaves pending run the pass on one thread: the same H, bit for
+    bit, as the same particles solved with everyone; the others keep their guess."""
+    rng = np.random.default_rng(22)
+    x = rng.random((5000, 3))
+    tree = build_octree(x, 3, True, 1.0, leaf_size=64)
+    everyone = np.full(len(x), 0.5 * (128.0 / (4.0 / 3.0 * np.pi * len(x))) ** (1.0 / 3.0))
+    full = everyone.copy()
+    solve_smoothing_lengths(tree, x, full, NeighbourSettings())
+    few = np.zeros(len(x), dtype=bool)
+    few[rng.choice(len(x), 12, replace=False)] = True
+    partial = everyone.copy()
+    counts = solve_smoothing_lengths(tree, x, partial, NeighbourSettings(), active=few)
+    assert np.array_equal(partial[few], full[few]) and (counts[few] == 128).all()
+    assert np.array_equal(partial[~few], everyone[~few]) and (counts[~few] == 0).all()
+
+
+def test_a_particle_that_cannot_reach_the_target_is_named_by_its_own_index():
+    """A lone particle far from a clump of 300 in a periodic box would need H above half the box:
+    the error names its index in the caller's arrays (not its position in the tree)."""
+    rng = np.random.default_rng(23)
+    x = 0.5 + 0.02 * rng.random((301, 3))
+    x[137] = (0.01, 0.01, 0.01)  # 0.85 from the clump: every image is farther than half the box
+    tree = build_octree(x, 3, True, 1.0, leaf_size=64)
+    assert tree.order[137] != 137
+    with pytest.raises(ValueError, match=r"particle 137 needs a smoothing length above half the periodic box"):
+        solve_smoothing_lengths(tree, x, np.full(len(x), 0.01), NeighbourSettings())
+
+
 @pytest.mark.parametrize("periodic", [True, False])
 def test_refreshed_tree_still_finds_every_neighbour(periodic):
     """A kept tree whose boxes are refreshed after the particles moved is a valid (looser) tree:

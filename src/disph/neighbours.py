@@ -11,9 +11,12 @@ Two ways to choose the support radius H_i of each gas particle:
   equals ``target`` to a relative ``tolerance``; Newton–Raphson in ln H with a
   bisection fallback inside a bracket.
 
-Candidates come from the leaf interaction lists of :mod:`disph.tree`; a particle
-whose H would leave its leaf's search radius is retried with a larger one, and only
-unconverged particles are processed again.
+Candidates come from the leaf interaction lists of :mod:`disph.tree`, narrowed per run of
+``GROUP_SIZE`` particles as in the density loop; a particle whose H would leave its leaf's
+search radius is retried with a larger one, and only unconverged particles are processed
+again, all together in one pass over their leaves.  From the tree's first guess
+(:func:`smoothing_length_from_tree`) a lattice settles in one pass costing about one density
+loop (BENCHMARKS.md).
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ import numba as nb
 import numpy as np
 
 from .kernels import DEFAULT_KERNEL, VOLUME_UNIT_SPHERE, kernel_dw, kernel_w
-from .tree import SERIAL_LIST_LEAVES, Octree, interaction_lists, leaf_hmax, leaves_with
+from .tree import SERIAL_LIST_LEAVES, Octree, identity_order, interaction_lists, leaf_hmax, leaves_with
 
 COUNT = 0
 SMOOTHED = 1
@@ -69,23 +72,6 @@ class NeighbourSettings:
         return cls(**values)
 
 
-@nb.njit(inline="always", cache=True)
-def pair_separation(dim, periodic, box_size, x, i, j, dx):
-    """Fill ``dx`` with x_i - x_j (nearest image if periodic) and return r^2."""
-    r2 = 0.0
-    for d in range(dim):
-        s = x[i, d] - x[j, d]
-        if periodic:
-            length = box_size[d]
-            if s > 0.5 * length:
-                s -= length
-            elif s < -0.5 * length:
-                s += length
-        dx[d] = s
-        r2 += s * s
-    return r2
-
-
 @nb.njit(cache=True)
 def _insertion_select(values, k):
     """Return the k-th smallest (0-based) of ``values`` (modifies order)."""
@@ -116,47 +102,76 @@ def _insertion_select(values, k):
 
 
 @nb.njit(inline="always", cache=True)
-def _candidate_distances(dim, periodic, box_size, x, i, li, offsets, nodes, node_start, node_count, order, rmax2, h2,
-                         dx, buf):
-    """Squared distances r_ij^2 < rmax2 of i's candidates into ``buf``; returns (their number, how many < h2)."""
-    m = 0
-    cnt = 0
-    for c in range(offsets[li], offsets[li + 1]):
-        node = nodes[c]
-        for kk in range(node_start[node], node_start[node] + node_count[node]):
-            r2 = pair_separation(dim, periodic, box_size, x, i, order[kk], dx)
-            if r2 < rmax2:
-                buf[m] = r2
-                m += 1
-                if r2 < h2:
-                    cnt += 1
-    return m, cnt
+def _candidate_distances(dim, periodic, box_size, xi0, xi1, xi2, cand_x, cand_y, cand_z, m, r2_buf):
+    """r2_buf[k] = |x_i - x_k|^2 for the first m candidates at absolute positions ``cand_*``.
+
+    Periodic: per dimension s = x_i - x_k, minus the box length L if s > L/2, plus L if
+    s < -L/2 (the nearest image), written with selects instead of branches so that the loop
+    vectorises; r^2 sums s^2 in dimension order."""
+    if periodic:
+        l0 = box_size[0]
+        l1 = box_size[1] if dim > 1 else 0.0
+        l2 = box_size[2] if dim > 2 else 0.0
+        for k in range(m):
+            s0 = xi0 - cand_x[k]
+            s0 = s0 - l0 if s0 > 0.5 * l0 else (s0 + l0 if s0 < -0.5 * l0 else s0)
+            r2 = s0 * s0
+            if dim > 1:
+                s1 = xi1 - cand_y[k]
+                s1 = s1 - l1 if s1 > 0.5 * l1 else (s1 + l1 if s1 < -0.5 * l1 else s1)
+                r2 += s1 * s1
+            if dim > 2:
+                s2 = xi2 - cand_z[k]
+                s2 = s2 - l2 if s2 > 0.5 * l2 else (s2 + l2 if s2 < -0.5 * l2 else s2)
+                r2 += s2 * s2
+            r2_buf[k] = r2
+    else:
+        fill_distances(dim, xi0, xi1, xi2, cand_x, cand_y, cand_z, m, r2_buf)
+
+
+@nb.njit(inline="always", cache=True)
+def _count_below(r2_buf, m, limit2):
+    """How many of ``r2_buf[:m]`` are below ``limit2`` (branch-free)."""
+    count = 0
+    for k in range(m):
+        count += 1 if r2_buf[k] < limit2 else 0
+    return count
+
+
+@nb.njit(inline="always", cache=True)
+def _compact_below(r2_buf, m, limit2, out):
+    """Copy the values of ``r2_buf[:m]`` below ``limit2`` to ``out``, in their order; returns their number."""
+    count = 0
+    for k in range(m):
+        out[count] = r2_buf[k]
+        count += 1 if r2_buf[k] < limit2 else 0
+    return count
 
 
 @nb.njit(inline="always", cache=True)
 def _count_mode_h(h, cnt, buf, m, rmax, target, tolerance):
     """theory.md §1.4: keep H inside the window, else jump to the exact count.  ``buf[:m]`` holds
-    squared distances.  Returns (H, count), or (-1, 0) when the candidates within ``rmax`` do not suffice."""
+    squared distances (reordered here).  Returns (H, count), or (-1, 0) when the candidates within
+    ``rmax`` do not suffice."""
     if cnt >= target - tolerance and cnt <= target + tolerance and h <= rmax:
         return h, cnt
     ntarget = int(target + 0.5)
     if m <= ntarget:
         return -1.0, 0
-    vals = buf[:m].copy()
-    r_in = math.sqrt(_insertion_select(vals, ntarget - 1))
-    r_out = math.sqrt(_insertion_select(vals, ntarget))
+    r_in = math.sqrt(_insertion_select(buf[:m], ntarget - 1))
+    # the selection leaves buf partitioned about position ntarget - 1: the next distance is the
+    # smallest of the rest
+    r2_out = buf[ntarget]
+    for a in range(ntarget + 1, m):
+        r2_out = min(r2_out, buf[a])
+    r_out = math.sqrt(r2_out)
     if r_out > r_in:
         h = 0.5 * (r_in + r_out)
     else:
         h = r_in * (1.0 + 1e-10) + 1e-300  # degenerate distances: include the tie
     if h >= rmax:
         return -1.0, 0
-    cnt = 0
-    h2 = h * h
-    for a in range(m):
-        if buf[a] < h2:
-            cnt += 1
-    return h, cnt
+    return h, _count_below(buf, m, h * h)
 
 
 @nb.njit(inline="always", cache=True)
@@ -190,68 +205,111 @@ def _smoothed_mode_h(kernel_id, dim, h, buf, m, rmax, target, tolerance, volume_
 
 
 @nb.njit(inline="always", cache=True)
-def _solve_leaf(li, mode, kernel_id, dim, periodic, box_size, x, smoothing_length, pending, leaves, node_start,
-                node_count, order, offsets, nodes, search_radius, target, tolerance, volume_unit, max_iterations,
-                neighbour_count, needs_more):
-    """The pending particles of leaf position ``li``: H from the candidates of the leaf's list."""
+def _solve_particle(i, mode, kernel_id, dim, periodic, box_size, x, smoothing_length, cand_x, cand_y, cand_z, mg,
+                    rmax, target, tolerance, volume_unit, max_iterations, r2_buf, buf, neighbour_count, pending,
+                    needs_more):
+    """H of pending particle ``i`` from the ``mg`` candidates at ``cand_*`` (a superset of those
+    within ``rmax``).  Sets ``needs_more[i]`` when the candidates within ``rmax`` do not suffice."""
+    h = smoothing_length[i]
+    xi1 = x[i, 1] if dim > 1 else 0.0
+    xi2 = x[i, 2] if dim > 2 else 0.0
+    _candidate_distances(dim, periodic, box_size, x[i, 0], xi1, xi2, cand_x, cand_y, cand_z, mg, r2_buf)
+    rmax2 = rmax * rmax
+    m = _compact_below(r2_buf, mg, rmax2, buf)  # the candidates within rmax, in list order
+    if mode == COUNT:
+        cnt = _count_below(buf, m, h * h)
+        h, cnt = _count_mode_h(h, cnt, buf, m, rmax, target, tolerance)
+    else:
+        h, cnt = _smoothed_mode_h(kernel_id, dim, h, buf, m, rmax, target, tolerance, volume_unit, max_iterations)
+        if h < 0.0:
+            smoothing_length[i] = rmax
+    needs_more[i] = h < 0.0
+    if h >= 0.0:
+        smoothing_length[i] = h
+        neighbour_count[i] = cnt
+        pending[i] = False
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _solve_leaf(
+    li, mode, kernel_id, dim, periodic, box_size, x, smoothing_length, pending, leaves, node_start, node_count,
+    bbox_min, bbox_max, offsets, nodes, search_radius, slack, target, tolerance, volume_unit, max_iterations,
+    neighbour_count, needs_more,
+):
+    """The pending particles of leaf position ``li`` (arrays in tree order).
+
+    The candidates of the leaf's list closer than its search radius to its box are gathered
+    once; per run of ``GROUP_SIZE`` particles they are narrowed to the group's box (as in the
+    density loop), and each particle's distances are computed over that short contiguous table.
+    Both filters are widened by ``slack`` (a bound on the round-off of the differences) and
+    dropped where the search radius comes close to half a periodic box, so the particle's own
+    test ``r_ij < rmax`` sees exactly the candidates, in the order, that a scan of the whole
+    list would: H is bitwise independent of the narrowing.
+
+    Compiled on its own (not inlined into :func:`_solve_pass`): the parallel pass around it
+    then compiles in a fraction of the time."""
     leaf = leaves[li]
+    first = node_start[leaf]
+    last = first + node_count[leaf]
     any_pending = False
-    for k in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
-        if pending[order[k]]:
-            any_pending = True
-            break
+    for i in range(first, last):
+        any_pending |= pending[i]
     if not any_pending:
         return
-    total = 0
-    for c in range(offsets[li], offsets[li + 1]):
-        total += node_count[nodes[c]]
-    buf = np.empty(total)
-    dx = np.zeros(3)
+    total = count_leaf_candidates(li, offsets, nodes, node_count)
+    centre = np.zeros(3)
+    rel_x, rel_y, rel_z = np.empty(total), np.empty(total), np.empty(total)
+    index = np.empty(total, dtype=np.int64)
     rmax = search_radius[li]
-    for k in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
-        i = order[k]
-        if not pending[i]:
-            continue
-        h = smoothing_length[i]
-        m, cnt = _candidate_distances(dim, periodic, box_size, x, i, li, offsets, nodes, node_start, node_count,
-                                      order, rmax * rmax, h * h, dx, buf)
-        if mode == 0:
-            h, cnt = _count_mode_h(h, cnt, buf, m, rmax, target, tolerance)
-        else:
-            h, cnt = _smoothed_mode_h(kernel_id, dim, h, buf, m, rmax, target, tolerance, volume_unit,
-                                      max_iterations)
-            if h < 0.0:
-                smoothing_length[i] = rmax
-        needs_more[i] = h < 0.0
-        if h >= 0.0:
-            smoothing_length[i] = h
-            neighbour_count[i] = cnt
-            pending[i] = False
+    reach = rmax * (1.0 + 1e-10) + slack
+    if periodic:
+        for d in range(dim):
+            # images taken about the leaf centre are the nearest ones about each particle only
+            # while reach + the leaf's half extent stays below half the box: else no filters
+            if reach + 0.5 * (bbox_max[leaf, d] - bbox_min[leaf, d]) >= 0.5 * box_size[d]:
+                reach = np.inf
+    m = gather_leaf_candidates(dim, periodic, box_size, x, smoothing_length, leaf, li, offsets, nodes, node_start,
+                               node_count, bbox_min, bbox_max, reach, False, centre, rel_x, rel_y, rel_z, index)
+    r2_buf, buf = np.empty(m), np.empty(m)
+    keep = np.empty(m, dtype=np.int64)
+    group_x, group_y, group_z = np.empty(m), np.empty(m), np.empty(m)
+    group_index = np.empty(m, dtype=np.int64)
+    cand_x, cand_y, cand_z = np.zeros(m), np.zeros(m), np.zeros(m)
+    for lo in range(first, last, GROUP_SIZE):
+        hi = min(lo + GROUP_SIZE, last)
+        box = group_box(dim, x, centre, smoothing_length, pending, lo, hi)
+        if box[6] < 0.0:
+            continue  # no pending particle in the group
+        box = (box[0], box[1], box[2], box[3], box[4], box[5], reach)
+        mg = narrow_candidates(dim, box, smoothing_length, False, rel_x, rel_y, rel_z, index, m, r2_buf, keep,
+                               group_x, group_y, group_z, group_index)
+        for t in range(mg):
+            j = group_index[t]
+            cand_x[t] = x[j, 0]
+            if dim > 1:
+                cand_y[t] = x[j, 1]
+            if dim > 2:
+                cand_z[t] = x[j, 2]
+        for i in range(lo, hi):
+            if pending[i]:
+                _solve_particle(i, mode, kernel_id, dim, periodic, box_size, x, smoothing_length, cand_x, cand_y,
+                                cand_z, mg, rmax, target, tolerance, volume_unit, max_iterations, r2_buf, buf,
+                                neighbour_count, pending, needs_more)
 
 
 @nb.njit(cache=True, parallel=True)
 def _solve_pass(
-    mode, kernel_id, dim, periodic, box_size, x, smoothing_length, pending, leaves, node_start, node_count, order,
-    offsets, nodes, search_radius, target, tolerance, volume_unit, max_iterations, neighbour_count, needs_more,
+    mode, kernel_id, dim, periodic, box_size, x, smoothing_length, pending, leaves, node_start, node_count,
+    bbox_min, bbox_max, offsets, nodes, search_radius, slack, target, tolerance, volume_unit, max_iterations,
+    neighbour_count, needs_more,
 ):
-    """One pass over leaves holding pending particles.  Sets ``needs_more[i]`` when the
-    candidate set within the leaf's search radius was too small for particle i."""
+    """One pass over the leaves holding pending particles (:func:`_solve_leaf`).  Sets
+    ``needs_more[i]`` when the candidates within the leaf's search radius were too few for i.
+    The caller runs it on one thread for a few leaves (``numba.set_num_threads``)."""
     for li in nb.prange(leaves.size):
-        _solve_leaf(li, mode, kernel_id, dim, periodic, box_size, x, smoothing_length, pending, leaves, node_start,
-                    node_count, order, offsets, nodes, search_radius, target, tolerance, volume_unit, max_iterations,
-                    neighbour_count, needs_more)
-
-
-@nb.njit(cache=True)
-def _solve_pass_serial(
-    mode, kernel_id, dim, periodic, box_size, x, smoothing_length, pending, leaves, node_start, node_count, order,
-    offsets, nodes, search_radius, target, tolerance, volume_unit, max_iterations, neighbour_count, needs_more,
-):
-    """:func:`_solve_pass` on one thread, for passes over a few leaves (cheaper than a parallel region)."""
-    for li in range(leaves.size):
-        _solve_leaf(li, mode, kernel_id, dim, periodic, box_size, x, smoothing_length, pending, leaves, node_start,
-                    node_count, order, offsets, nodes, search_radius, target, tolerance, volume_unit, max_iterations,
-                    neighbour_count, needs_more)
+        _solve_leaf(np.int64(li), mode, kernel_id, dim, periodic, box_size, x, smoothing_length, pending, leaves,
+                    node_start, node_count, bbox_min, bbox_max, offsets, nodes, search_radius, slack, target,
+                    tolerance, volume_unit, max_iterations, neighbour_count, needs_more)
 
 
 @nb.njit(inline="always", cache=True)
@@ -282,14 +340,12 @@ def solve_smoothing_lengths(
 
     ``positions`` (N, 3) and ``smoothing_length`` (N,) are indexed like the tree's
     particles.  ``smoothing_length`` must hold a positive first guess (any scale:
-    the solver grows or shrinks the search radius as needed).  Raises ValueError
+    the solver grows or shrinks the search radius as needed).  All unconverged particles
+    are iterated together, one pass over their leaves per round.  Raises ValueError
     if there are fewer particles than the neighbour target, or if a particle would
     need a support larger than half the periodic box.
     """
-    from .kernels import kernel_id
-
     n = positions.shape[0]
-    dim = tree.dim
     if n < settings.target + (settings.tolerance if settings.mode == "count" else 0.0):
         raise ValueError(
             f"{n} gas particles cannot reach the neighbour target {settings.target:g}; "
@@ -299,45 +355,73 @@ def solve_smoothing_lengths(
     if bad.size:
         raise ValueError(f"smoothing_length[{bad[0]}] = {smoothing_length[bad[0]]!r}: the first guess must be positive")
     pending = np.ones(n, dtype=np.bool_) if active is None else np.asarray(active, dtype=np.bool_).copy()
+    # the passes run in tree order (contiguous leaves); the engine's tree already is
+    order = tree.order
+    reordered = not np.array_equal(order, np.arange(n))
+    x = np.ascontiguousarray(positions[order] if reordered else positions, dtype=np.float64)
+    h = smoothing_length[order] if reordered else smoothing_length
+    sorted_tree = identity_order(tree) if reordered else tree
+    try:
+        counts, passes = _solve_in_tree_order(sorted_tree, x, h, pending[order] if reordered else pending, settings,
+                                              order)
+    finally:
+        if reordered:
+            smoothing_length[order] = h
+    if reordered:
+        counts[order] = counts.copy()
+    return (counts, passes) if return_passes else counts
+
+
+def _solve_in_tree_order(tree: Octree, x: np.ndarray, h: np.ndarray, pending: np.ndarray,
+                         settings: NeighbourSettings, caller_index: np.ndarray) -> tuple[np.ndarray, int]:
+    """:func:`solve_smoothing_lengths` for arrays in the order of ``tree`` (identity order);
+    errors name particles by ``caller_index`` (their index in the caller's arrays).
+    Returns (neighbour counts, passes)."""
+    from .kernels import kernel_id
+
+    n = x.shape[0]
+    dim = tree.dim
     counts = np.zeros(n, dtype=np.int64)
     needs_more = np.zeros(n, dtype=np.bool_)
     kid = kernel_id(settings.kernel)
     mode = _MODES[settings.mode]
     volume_unit = VOLUME_UNIT_SPHERE[dim - 1]
-    tolerance = settings.tolerance
     half_box = 0.5 * tree.box_size[:dim].min() if tree.periodic else np.inf
+    # bound on the round-off of a coordinate difference: widens the candidate filters (see _solve_pass)
+    slack = 1e-10 * max(float(np.abs(x[:, :dim]).max()), float(tree.box_size[:dim].max()))
     grow = np.ones(tree.leaves.size)
-    for _round in range(200):
-        base = leaf_hmax(tree.order, tree.leaves, tree.node_start, tree.node_count, smoothing_length)
-        search = base * 1.26 * grow
+    threads = nb.get_num_threads()
+    for passes in range(1, 201):
+        search = leaf_hmax(tree.order, tree.leaves, tree.node_start, tree.node_count, h) * 1.26 * grow
         if tree.periodic:
             search = np.minimum(search, half_box)
         mask = leaves_with(tree.order, tree.leaves, tree.node_start, tree.node_count, pending)
         offsets, nodes = interaction_lists(tree, search, symmetric=False, leaf_mask=mask)
-        solve = _solve_pass_serial if np.count_nonzero(mask) < SERIAL_LIST_LEAVES else _solve_pass
-        solve(
-            mode, kid, dim, tree.periodic, tree.box_size, positions, smoothing_length, pending, tree.leaves,
-            tree.node_start, tree.node_count, tree.order, offsets, nodes, search, float(settings.target),
-            float(tolerance), volume_unit, settings.max_iterations, counts, needs_more,
-        )
+        # a few leaves: one thread (waking the others costs more than the work)
+        nb.set_num_threads(1 if np.count_nonzero(mask) < SERIAL_LIST_LEAVES else threads)
+        try:
+            _solve_pass(mode, kid, dim, tree.periodic, tree.box_size, x, h, pending, tree.leaves, tree.node_start,
+                        tree.node_count, tree.node_bbox_min, tree.node_bbox_max, offsets, nodes, search, slack,
+                        float(settings.target), float(settings.tolerance), volume_unit, settings.max_iterations,
+                        counts, needs_more)
+        finally:
+            nb.set_num_threads(threads)
         if not pending.any():
-            passes = _round + 1
-            break
+            return counts, passes
         grown = np.flatnonzero(needs_more)
         if grown.size:
             leaf_of = _leaf_index_of_particles(tree)
-            over = needs_more & (smoothing_length * 1.26 >= half_box)
+            # more is needed than the half box searched (or than its grown guess would search)
+            over = needs_more & ((search[leaf_of] >= half_box) | (h * 1.26 >= half_box))
             if tree.periodic and over.any():
-                i = int(np.flatnonzero(over)[0])
+                i = int(caller_index[np.flatnonzero(over)[0]])
                 raise ValueError(
                     f"particle {i} needs a smoothing length above half the periodic box "
                     f"({half_box:g}); use more particles or a smaller neighbour target"
                 )
             np.multiply.at(grow, np.unique(leaf_of[grown]), 2.0)
-    else:
-        i = int(np.flatnonzero(pending)[0])
-        raise RuntimeError(f"smoothing length of particle {i} did not converge (H = {smoothing_length[i]:g})")
-    return (counts, passes) if return_passes else counts
+    k = int(np.flatnonzero(pending)[0])
+    raise RuntimeError(f"smoothing length of particle {int(caller_index[k])} did not converge (H = {h[k]:g})")
 
 
 def _leaf_index_of_particles(tree: Octree) -> np.ndarray:
