@@ -1,11 +1,12 @@
 """Benchmark: the first smoothing-length solve from no guess against one density pass.
 
-    NUMBA_NUM_THREADS=1 python3 benchmarks/smoothing_solve.py [--repeats 3] [--json FILE]
+    NUMBA_NUM_THREADS=1 python3 benchmarks/smoothing_solve.py [--repeats 3] [--guess-factor 1] [--json FILE]
 
 The Sod ICs of ``benchmarks/end_to_end.py`` (73,728 particles, 3D periodic, DISPH, the default
 neighbour settings: 128 +- 8, leaf size 64) without H.  The gas is put in tree order as
 :class:`disph.hydro.engine.HydroSolver` does, the first guess comes from the tree
-(:func:`disph.neighbours.smoothing_length_from_tree`) and the solver runs from it.  Then one
+(:func:`disph.neighbours.smoothing_length_from_tree`, times ``--guess-factor`` for a bad guess)
+and the solver runs from it.  Then one
 density loop runs on the converged H, all particles active.  Each figure is the best of
 ``--repeats`` calls, in CPU seconds of this process (``time.process_time``) and wall seconds;
 the solve is also split into its parts (leaf interaction lists, the solver's passes).
@@ -31,6 +32,7 @@ def _best(fn, repeats: int) -> tuple[float, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--guess-factor", type=float, default=1.0, help="scale the tree's first guess by this")
     parser.add_argument("--json", default=None, help="write the figures to this file")
     args = parser.parse_args()
 
@@ -49,6 +51,7 @@ def main() -> None:
     tree, _ = solver._tree_for(gas, None)  # reorders the gas along the tree, as compute() does
     guess = np.zeros(len(gas))
     neighbours.smoothing_length_from_tree(tree, config.neighbours.target, guess)
+    guess *= args.guess_factor
     h = gas.smoothing_length
 
     list_time = [0.0]

@@ -119,12 +119,13 @@ def nearest_image_r2(x, i, box):
 
 @pytest.mark.parametrize("guess_factor", [10.0, 0.1])
 def test_a_bad_guess_lands_exactly_between_the_128th_and_129th_neighbour(guess_factor):
-    """theory.md §1.4: from a first guess 10x too large (the search radius then reaches half the
-    short sides of the box) or 10x too small (the search grows over several passes), every H is
-    the midpoint of the 128th and 129th nearest distances of a brute-force scan, to the bit:
-    narrowing the candidates per particle group drops none of them.  The box is long and thin
-    (0.4 across, H ~ 0.1), so about a third of the leaves search too close to half the box for
-    the narrowing and scan their whole list; the result does not depend on the tree order."""
+    """theory.md §1.4: from a first guess 10x too large (the first search radius is capped at
+    FIRST_SEARCH_CAP leaf number-density H) or 10x too small (the second pass searches at least
+    1.26 times that H), every H is the midpoint of the 128th and 129th nearest distances of a
+    brute-force scan, to the bit: narrowing the candidates per particle group drops none of them,
+    and the radius that holds them does not matter.  The box is long and thin (0.4 across,
+    H ~ 0.1), so some leaves search too close to half the box for the narrowing and scan their
+    whole list; the result does not depend on the tree order."""
     from disph.tree import identity_order
 
     rng = np.random.default_rng(21)
@@ -134,8 +135,8 @@ def test_a_bad_guess_lands_exactly_between_the_128th_and_129th_neighbour(guess_f
     tree = build_octree(x, 3, True, box, leaf_size=64)
     spacing_h = (128.0 / (4.0 / 3.0 * np.pi * n / box.prod())) ** (1.0 / 3.0)
     h = np.full(n, guess_factor * spacing_h)
-    counts = solve_smoothing_lengths(tree, x, h, NeighbourSettings())
-    assert (counts == 128).all()
+    counts, passes = solve_smoothing_lengths(tree, x, h, NeighbourSettings(), return_passes=True)
+    assert (counts == 128).all() and passes <= (1 if guess_factor > 1 else 3)
     for i in np.random.default_rng(1).choice(n, 300, replace=False):
         r2 = np.sort(nearest_image_r2(x, i, box))  # i itself (r = 0) is its first neighbour
         assert h[i] == 0.5 * (np.sqrt(r2[127]) + np.sqrt(r2[128]))

@@ -390,9 +390,17 @@ def _solve_in_tree_order(tree: Octree, x: np.ndarray, h: np.ndarray, pending: np
     # bound on the round-off of a coordinate difference: widens the candidate filters (see _solve_pass)
     slack = 1e-10 * max(float(np.abs(x[:, :dim]).max()), float(tree.box_size[:dim].max()))
     grow = np.ones(tree.leaves.size)
+    # Count mode (theory.md §1.4: H from the count, whatever radius holds its candidates): a guess far
+    # above the leaf's number-density H would scan (guess / H)^3 times the candidates needed, so the
+    # first radius is capped; a leaf whose radius was too small retries with at least 1.26 times that
+    # H instead of creeping up from a guess far below it.
+    density_h = _leaf_density_h(tree, settings.target) if mode == COUNT else np.full(tree.leaves.size, np.inf)
+    floor = np.zeros(tree.leaves.size)
     threads = nb.get_num_threads()
     for passes in range(1, 201):
-        search = leaf_hmax(tree.order, tree.leaves, tree.node_start, tree.node_count, h) * 1.26 * grow
+        base = np.minimum(leaf_hmax(tree.order, tree.leaves, tree.node_start, tree.node_count, h) * 1.26,
+                          FIRST_SEARCH_CAP * density_h)
+        search = np.maximum(base * grow, floor)
         if tree.periodic:
             search = np.minimum(search, half_box)
         mask = leaves_with(tree.order, tree.leaves, tree.node_start, tree.node_count, pending)
@@ -411,17 +419,37 @@ def _solve_in_tree_order(tree: Octree, x: np.ndarray, h: np.ndarray, pending: np
         grown = np.flatnonzero(needs_more)
         if grown.size:
             leaf_of = _leaf_index_of_particles(tree)
-            # more is needed than the half box searched (or than its grown guess would search)
-            over = needs_more & ((search[leaf_of] >= half_box) | (h * 1.26 >= half_box))
+            # more is needed than the half box searched (smoothed mode: or than its grown H would search)
+            over = needs_more & (search[leaf_of] >= half_box)
+            if mode != COUNT:
+                over |= needs_more & (h * 1.26 >= half_box)
             if tree.periodic and over.any():
                 i = int(caller_index[np.flatnonzero(over)[0]])
                 raise ValueError(
                     f"particle {i} needs a smoothing length above half the periodic box "
                     f"({half_box:g}); use more particles or a smaller neighbour target"
                 )
-            np.multiply.at(grow, np.unique(leaf_of[grown]), 2.0)
+            failed = np.unique(leaf_of[grown])
+            np.multiply.at(grow, failed, 2.0)
+            if mode == COUNT:
+                floor[failed] = np.maximum(floor[failed], 1.26 * density_h[failed])
     k = int(np.flatnonzero(pending)[0])
     raise RuntimeError(f"smoothing length of particle {int(caller_index[k])} did not converge (H = {h[k]:g})")
+
+
+FIRST_SEARCH_CAP = 2.0 * 1.26
+"""Count mode: the search radius never starts above this many times the leaf's number-density H
+(:func:`smoothing_length_from_tree`); it grows from there where the candidates are too few.
+Above twice that H a guess cannot be in the neighbour window unless the leaf's density misleads."""
+
+
+def _leaf_density_h(tree: Octree, target: float) -> np.ndarray:
+    """H of ``target`` neighbours at each leaf's number density (count / cell volume), per leaf."""
+    side = np.broadcast_to(2.0 * tree.node_half_size[tree.leaves, None], (tree.leaves.size, tree.dim))
+    if tree.periodic:
+        side = np.minimum(side, tree.box_size[: tree.dim])  # a cell of a long box may reach past its short sides
+    density = tree.node_count[tree.leaves] / side.prod(axis=1)
+    return (target / (VOLUME_UNIT_SPHERE[tree.dim - 1] * density)) ** (1.0 / tree.dim)
 
 
 def _leaf_index_of_particles(tree: Octree) -> np.ndarray:
