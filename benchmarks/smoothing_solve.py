@@ -1,6 +1,7 @@
 """Benchmark: the first smoothing-length solve from no guess against one density pass.
 
     NUMBA_NUM_THREADS=1 python3 benchmarks/smoothing_solve.py [--repeats 3] [--guess-factor 1] [--json FILE]
+    NUMBA_CACHE_DIR=$(mktemp -d) NUMBA_NUM_THREADS=1 python3 benchmarks/smoothing_solve.py --compile
 
 The Sod ICs of ``benchmarks/end_to_end.py`` (73,728 particles, 3D periodic, DISPH, the default
 neighbour settings: 128 +- 8, leaf size 64) without H.  The gas is put in tree order as
@@ -10,6 +11,11 @@ and the solver runs from it.  Then one
 density loop runs on the converged H, all particles active.  Each figure is the best of
 ``--repeats`` calls, in CPU seconds of this process (``time.process_time``) and wall seconds;
 the solve is also split into its parts (leaf interaction lists, the solver's passes).
+
+``--compile``: the CPU seconds of the first solve of 6,000 random particles in a periodic box
+after the tree's own kernels (lists, ``leaf_hmax``, ``leaves_with``) are compiled, i.e. the
+compile of the solver's kernels when the numba cache is empty (point ``NUMBA_CACHE_DIR`` at a
+fresh folder), and of a second solve with a few particles pending (the few-leaves path).
 """
 
 from __future__ import annotations
@@ -29,12 +35,40 @@ def _best(fn, repeats: int) -> tuple[float, float]:
     return min(cpu), min(wall)
 
 
+def compile_cost() -> dict:
+    import numpy as np
+
+    from disph.neighbours import NeighbourSettings, smoothing_length_from_tree, solve_smoothing_lengths
+    from disph.tree import build_octree, interaction_lists, leaf_hmax, leaves_with
+
+    x = np.random.default_rng(1).random((6000, 3))
+    tree = build_octree(x, 3, True, 1.0, leaf_size=64)
+    guess = np.zeros(len(x))
+    smoothing_length_from_tree(tree, 128.0, guess)
+    search = leaf_hmax(tree.order, tree.leaves, tree.node_start, tree.node_count, guess)
+    for mask in (np.ones(tree.leaves.size, dtype=bool), np.arange(tree.leaves.size) < 2):
+        interaction_lists(tree, search, symmetric=False, leaf_mask=mask)
+    leaves_with(tree.order, tree.leaves, tree.node_start, tree.node_count, np.ones(len(x), dtype=bool))
+    few = np.zeros(len(x), dtype=bool)
+    few[:3] = True
+    result = {}
+    for name, active in (("first_solve_cpu_s", None), ("few_pending_solve_cpu_s", few)):
+        start = time.process_time()
+        solve_smoothing_lengths(tree, x, guess.copy(), NeighbourSettings(), active)
+        result[name] = time.process_time() - start
+    return result
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--guess-factor", type=float, default=1.0, help="scale the tree's first guess by this")
     parser.add_argument("--json", default=None, help="write the figures to this file")
+    parser.add_argument("--compile", action="store_true", help="measure the solver's compile instead")
     args = parser.parse_args()
+    if args.compile:
+        print(json.dumps(compile_cost(), indent=1))
+        return
 
     import numpy as np
 

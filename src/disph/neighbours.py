@@ -387,7 +387,7 @@ def _solve_in_tree_order(tree: Octree, x: np.ndarray, h: np.ndarray, pending: np
     mode = _MODES[settings.mode]
     volume_unit = VOLUME_UNIT_SPHERE[dim - 1]
     half_box = 0.5 * tree.box_size[:dim].min() if tree.periodic else np.inf
-    # bound on the round-off of a coordinate difference: widens the candidate filters (see _solve_pass)
+    # bound on the round-off of a coordinate difference: widens the candidate filters (see _solve_leaf)
     slack = 1e-10 * max(float(np.abs(x[:, :dim]).max()), float(tree.box_size[:dim].max()))
     grow = np.ones(tree.leaves.size)
     # Count mode (theory.md §1.4: H from the count, whatever radius holds its candidates): a guess far
