@@ -15,10 +15,10 @@ depend on the grouping, the thread count or the numba cache state:
    artificial viscosity and (optionally) conductivity hooks.
 
 Loops are specialised by closure constants (the scheme's key, its state width,
-kernel, dimension, periodicity, switches) so unused branches vanish and compiled
-code is cached; they take three structures of arrays (:class:`NeighbourLists`,
-:class:`HydroArrays`, :class:`HydroConstants`) built by one function each
-(docs/schemes.md).
+kernel, dimension, periodicity, the Balsara switch) so unused branches vanish and compiled
+code is cached (conductivity is a run-time switch of the force loop); they take three
+structures of arrays (:class:`NeighbourLists`, :class:`HydroArrays`, :class:`HydroConstants`)
+built by one function each (docs/schemes.md).
 The loops expect particle arrays in the tree's order (``tree.order`` = identity);
 :class:`HydroSolver` takes care of that by reordering the particle set.
 """
@@ -119,13 +119,15 @@ class HydroArrays(NamedTuple):
 
 class HydroConstants(NamedTuple):
     """Run constants of the loops: periodic ``box_size`` (3,), ``gamma``, the conductivity's
-    ``alpha_cond_max`` and ``cond_prefactor``, the viscosity's ``beta``, and the scheme's
-    parameters as a tuple of floats (:func:`disph.hydro.schemes.parameters`)."""
+    ``alpha_cond_max`` and ``cond_prefactor`` and whether it is on (``conductivity``, a run-time
+    switch of the force loop), the viscosity's ``beta``, and the scheme's parameters as a tuple
+    of floats (:func:`disph.hydro.schemes.parameters`)."""
 
     box_size: np.ndarray
     gamma: float
     alpha_cond_max: float
     cond_prefactor: float
+    conductivity: bool
     beta: float
     scheme: tuple
 
@@ -423,12 +425,86 @@ def _force_group_table(dim, n_state, use_conductivity, x, h, flag, centre, lo, h
     return count
 
 
-def _make_force_loop(scheme_key, n_state, kid, dim, periodic, use_conductivity):
+@nb.njit(inline="always", cache=True)
+def _force_pair_terms(kid, dim, s, coef_a, coef_b, particle, table, terms, beta):
+    """Write the pair terms of particle i (``particle``: the tuple made in the force loop) and
+    candidate s of the group table into ``terms[:, s]``: the acceleration (3), du/dt, the mean
+    kernel gradient factor g_bar (for :func:`_conductivity_terms`), the signal velocity; exact
+    zeros when s is not a pair (g_bar excepted).  Branch-free and vectorisable."""
+    xi0, xi1, xi2, h2_i, hi_inv, hi_d2, c_i, m_i, u_i, rho_i, p_i, av_i, bal_i, ac_i, vi0, vi1, vi2 = particle
+    r2 = table[_GR2, s]
+    # pairs: 0 < r < max(H_i, H_j); a particle itself (or one at the same place)
+    # has a zero kernel gradient
+    pair = (r2 < max(h2_i, table[_GH2, s])) & (r2 > 0.0)
+    dx0 = xi0 - table[_GX, s]
+    dx1 = xi1 - table[_GX + 1, s] if dim > 1 else 0.0
+    dx2 = xi2 - table[_GX + 2, s] if dim > 2 else 0.0
+    r = math.sqrt(r2)
+    # grad_i W(H) = dx * g with g = w'(q) / (q H^(D+2))
+    g_i = kernel_dw_over_q(kid, dim, r * hi_inv) * hi_d2
+    g_j = kernel_dw_over_q(kid, dim, r * table[_GHINV, s]) * table[_GHPOW, s]
+    m_j = table[_GMASS, s]
+    vx = vi0 - table[_GV, s]
+    vy = vi1 - table[_GV + 1, s]
+    vz = vi2 - table[_GV + 2, s]
+    vdotr = vx * dx0 + vy * dx1 + vz * dx2
+    g_bar = 0.5 * (g_i + g_j)
+    w_ij = vdotr * (1.0 / r)
+    c_j = table[_GC, s]
+    visc = viscosity_pair(w_ij, c_i, c_j, rho_i, table[_GRHO, s], av_i, table[_GALPHA, s], bal_i,
+                          table[_GBALSARA, s], beta)
+    scalar = m_j * (coef_a * g_i + coef_b * g_j + visc * g_bar)
+    terms[0, s] = scalar * dx0 if pair else 0.0
+    terms[1, s] = scalar * dx1 if pair else 0.0
+    terms[2, s] = scalar * dx2 if pair else 0.0
+    terms[3, s] = m_j * (coef_a * g_i + 0.5 * visc * g_bar) * vdotr if pair else 0.0
+    terms[4, s] = g_bar
+    terms[5, s] = c_i + c_j - beta * min(w_ij, 0.0) if pair else 0.0
+
+
+@nb.njit(inline="always", cache=True)
+def _conductivity_terms(particle, table, terms, count, prefactor):
+    """Replace g_bar in ``terms[4, :count]`` (:func:`_force_pair_terms`) by each pair's
+    conductivity du/dt (theory.md §5; r_hat . grad_bar W = g_bar r), exact zeros for non-pairs:
+    a loop of its own, so that the force loop without conductivity has none of it compiled in."""
+    xi0, xi1, xi2, h2_i, hi_inv, hi_d2, c_i, m_i, u_i, rho_i, p_i, av_i, bal_i, ac_i, vi0, vi1, vi2 = particle
+    for s in range(count):
+        r2 = table[_GR2, s]
+        pair = (r2 < max(h2_i, table[_GH2, s])) & (r2 > 0.0)
+        cond = table[_GMASS, s] * conductivity_pair(ac_i, table[_GALPHA_COND, s], p_i, table[_GP, s], rho_i,
+                                                    table[_GRHO, s], u_i, table[_GU, s], prefactor) \
+            * terms[4, s] * math.sqrt(r2)
+        terms[4, s] = cond if pair else 0.0
+
+
+@nb.njit(inline="always", cache=True)
+def _force_sums(with_conductivity, terms, count, vsig_max):
+    """The sums of ``terms[:, :count]`` in candidate order: acceleration (3), du/dt and the
+    largest signal velocity (from ``vsig_max``); ``with_conductivity``: a constant at each call."""
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    dudt = 0.0
+    for s in range(count):
+        ax -= terms[0, s]
+        ay -= terms[1, s]
+        az -= terms[2, s]
+        dudt += terms[3, s]
+        if with_conductivity:
+            dudt += terms[4, s]
+        vsig_max = max(vsig_max, terms[5, s])
+    return ax, ay, az, dudt, vsig_max
+
+
+def _make_force_loop(scheme_key, n_state, kid, dim, periodic):
     # Long for the same reason as the density loop (the scheme's pair call needs the closure key).
     # Per leaf: one gather of candidates; per group of GROUP_SIZE particles: a table of the narrowed
     # candidates and their fields; per particle: the pair terms of every candidate of the table
     # (contiguous, branch-free, vectorised; non-pairs give exact zeros), then the sums in candidate
-    # order, which add the pairs in the order of a neighbour list (x + 0 = x).
+    # order, which add the pairs in the order of a neighbour list (x + 0 = x).  Conductivity is a
+    # run-time switch (constants.conductivity) tested once per particle, outside the term loop:
+    # its terms come in a loop of their own, so one compiled loop serves runs with and without
+    # it at the cost of one compile of the conductivity terms (BENCHMARKS.md, "Test suite time").
     @nb.njit(cache=True, parallel=True, error_model="numpy")
     def force_loop(lists, arrays, constants):
         active, leaves, offsets, nodes = lists.active, lists.leaves, lists.offsets, lists.nodes
@@ -438,7 +514,7 @@ def _make_force_loop(scheme_key, n_state, kid, dim, periodic, use_conductivity):
         balsara, alpha_visc, alpha_cond = arrays.balsara, arrays.alpha_visc, arrays.alpha_cond
         acceleration, du_dt, signal_velocity = arrays.acceleration, arrays.du_dt, arrays.signal_velocity
         box_size, gamma, params = constants.box_size, constants.gamma, constants.scheme
-        beta, cond_prefactor = constants.beta, constants.cond_prefactor
+        beta, cond_prefactor, use_conductivity = constants.beta, constants.cond_prefactor, constants.conductivity
         for li in nb.prange(leaves.size):
             leaf = leaves[li]
             m, centre, rel_x, rel_y, rel_z, index = leaf_candidates(
@@ -462,88 +538,48 @@ def _make_force_loop(scheme_key, n_state, kid, dim, periodic, use_conductivity):
                     if not active[i]:
                         continue
                     h_i = h[i]
-                    h2_i = h_i * h_i
                     hi_inv = 1.0 / h_i
-                    hi_d2 = hi_inv ** (dim + 2)
                     state_i = to_fixed_tuple(state[i], n_state)
-                    c_i = soundspeed[i]
-                    m_i, u_i, rho_i, p_i = mass[i], u[i], rho[i], pressure[i]
-                    av_i, bal_i, ac_i = alpha_visc[i], balsara[i], alpha_cond[i]
-                    vi0, vi1, vi2 = v[i, 0], v[i, 1], v[i, 2]
+                    m_i, u_i = mass[i], u[i]
                     xi0 = x[i, 0] - centre[0]
                     xi1 = x[i, 1] - centre[1]
                     xi2 = x[i, 2] - centre[2]
+                    particle = (xi0, xi1, xi2, h_i * h_i, hi_inv, hi_inv ** (dim + 2), soundspeed[i], m_i, u_i,
+                                rho[i], pressure[i], alpha_visc[i], balsara[i], alpha_cond[i], v[i, 0], v[i, 1],
+                                v[i, 2])
                     fill_distances(dim, xi0, xi1, xi2, table[_GX], table[_GX + 1], table[_GX + 2], mg, table[_GR2])
                     for s in range(mg):  # the pair terms: branch-free, vectorisable
-                        r2 = table[_GR2, s]
-                        # pairs: 0 < r < max(H_i, H_j); a particle itself (or one at the same place)
-                        # has a zero kernel gradient
-                        pair = (r2 < max(h2_i, table[_GH2, s])) & (r2 > 0.0)
-                        dx0 = xi0 - table[_GX, s]
-                        dx1 = xi1 - table[_GX + 1, s] if dim > 1 else 0.0
-                        dx2 = xi2 - table[_GX + 2, s] if dim > 2 else 0.0
-                        r = math.sqrt(r2)
-                        # grad_i W(H) = dx * g with g = w'(q) / (q H^(D+2))
-                        g_i = kernel_dw_over_q(kid, dim, r * hi_inv) * hi_d2
-                        g_j = kernel_dw_over_q(kid, dim, r * table[_GHINV, s]) * table[_GHPOW, s]
-                        m_j = table[_GMASS, s]
-                        u_j = table[_GU, s]
                         coef_a, coef_b = schemes.force_pair(scheme_key, state_i,
                                                             _column_tuple(table, _GSTATE, s, n_state),
-                                                            m_i, m_j, u_i, u_j, gamma, params)
-                        vx = vi0 - table[_GV, s]
-                        vy = vi1 - table[_GV + 1, s]
-                        vz = vi2 - table[_GV + 2, s]
-                        vdotr = vx * dx0 + vy * dx1 + vz * dx2
-                        g_bar = 0.5 * (g_i + g_j)
-                        w_ij = vdotr * (1.0 / r)
-                        c_j = table[_GC, s]
-                        rho_j = table[_GRHO, s]
-                        visc = viscosity_pair(w_ij, c_i, c_j, rho_i, rho_j, av_i, table[_GALPHA, s],
-                                              bal_i, table[_GBALSARA, s], beta)
-                        scalar = m_j * (coef_a * g_i + coef_b * g_j + visc * g_bar)
-                        terms[0, s] = scalar * dx0 if pair else 0.0
-                        terms[1, s] = scalar * dx1 if pair else 0.0
-                        terms[2, s] = scalar * dx2 if pair else 0.0
-                        terms[3, s] = m_j * (coef_a * g_i + 0.5 * visc * g_bar) * vdotr if pair else 0.0
-                        if use_conductivity:
-                            # theory.md §5: r_hat . grad_bar W = g_bar r
-                            cond = m_j * conductivity_pair(ac_i, table[_GALPHA_COND, s], p_i, table[_GP, s], rho_i,
-                                                           rho_j, u_i, u_j, cond_prefactor) * g_bar * r
-                            terms[4, s] = cond if pair else 0.0
-                        terms[5, s] = c_i + c_j - beta * min(w_ij, 0.0) if pair else 0.0
-                    ax = 0.0
-                    ay = 0.0
-                    az = 0.0
-                    dudt = 0.0
-                    vsig_max = 2.0 * c_i  # theory.md §4.4
-                    for s in range(mg):  # the sums, in candidate order
-                        ax -= terms[0, s]
-                        ay -= terms[1, s]
-                        az -= terms[2, s]
-                        dudt += terms[3, s]
-                        if use_conductivity:
-                            dudt += terms[4, s]
-                        vsig_max = max(vsig_max, terms[5, s])
-                    acceleration[i, 0] = ax
-                    acceleration[i, 1] = ay
-                    acceleration[i, 2] = az
-                    du_dt[i] = dudt
-                    signal_velocity[i] = vsig_max
+                                                            m_i, table[_GMASS, s], u_i, table[_GU, s], gamma, params)
+                        _force_pair_terms(kid, dim, s, coef_a, coef_b, particle, table, terms, beta)
+                    if use_conductivity:
+                        _conductivity_terms(particle, table, terms, mg, cond_prefactor)
+                        sums = _force_sums(True, terms, mg, 2.0 * soundspeed[i])  # v_sig: theory.md §4.4
+                    else:
+                        sums = _force_sums(False, terms, mg, 2.0 * soundspeed[i])
+                    acceleration[i, 0] = sums[0]
+                    acceleration[i, 1] = sums[1]
+                    acceleration[i, 2] = sums[2]
+                    du_dt[i] = sums[3]
+                    signal_velocity[i] = sums[4]
 
     return force_loop
 
 
-def _loops(scheme_key, n_state, kid, dim, periodic, use_balsara, use_conductivity):
-    """(density loop, force loop, predictor) for one configuration, compiled once per process."""
-    key = (scheme_key, n_state, kid, dim, periodic, use_balsara, use_conductivity)
-    if key not in _LOOP_CACHE:
-        _LOOP_CACHE[key] = (
-            _make_density_loop(scheme_key, n_state, kid, dim, periodic, use_balsara),
-            _make_force_loop(scheme_key, n_state, kid, dim, periodic, use_conductivity),
-            _make_predict_loop(scheme_key, n_state),
-        )
-    return _LOOP_CACHE[key]
+def _loop(make, *key):
+    """``make(*key)``, made once per process (each closure is a separate compile)."""
+    if (make, key) not in _LOOP_CACHE:
+        _LOOP_CACHE[make, key] = make(*key)
+    return _LOOP_CACHE[make, key]
+
+
+def _loops(scheme_key, n_state, kid, dim, periodic, use_balsara):
+    """(density loop, force loop, predictor) for one configuration; conductivity is a run-time
+    switch of the force loop (:class:`HydroConstants`)."""
+    return (_loop(_make_density_loop, scheme_key, n_state, kid, dim, periodic, use_balsara),
+            _loop(_make_force_loop, scheme_key, n_state, kid, dim, periodic),
+            _loop(_make_predict_loop, scheme_key, n_state))
 
 
 @dataclass(frozen=True)
@@ -628,13 +664,14 @@ class HydroSolver:
         self._box = np.asarray(config.box_size, dtype=np.float64)
         self._n_state = len(self.scheme.STATE)
         self._constants = HydroConstants(self._box, float(config.gamma), float(config.conductivity.alpha_max),
-                                         float(config.conductivity.prefactor), float(config.viscosity.beta),
+                                         float(config.conductivity.prefactor), bool(config.conductivity.enabled),
+                                         float(config.viscosity.beta),
                                          schemes.parameters(self.scheme, dict(config.scheme_parameters)))
         self._tree = None  # the kept tree (identity order) and the particle set it was built for
         self._tree_owner = None
         self._density_loop, self._force_loop, self._predict_loop = _loops(
             schemes.key(self.scheme), self._n_state, self._kid, config.dim, config.periodic,
-            config.viscosity.balsara and config.dim > 1, config.conductivity.enabled,
+            config.viscosity.balsara and config.dim > 1,
         )
         self._scratch = (np.empty(0), np.empty(0))
 
