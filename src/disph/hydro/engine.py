@@ -15,8 +15,8 @@ depend on the grouping, the thread count or the numba cache state:
    artificial viscosity and (optionally) conductivity hooks.
 
 Loops are specialised by closure constants (the scheme's key, its state width,
-kernel, dimension, periodicity, the Balsara switch) so unused branches vanish and compiled
-code is cached (conductivity is a run-time switch of the force loop); they take three
+kernel, dimension, the Balsara switch) so unused branches vanish and compiled code is
+cached (periodicity and conductivity are run-time switches); they take three
 structures of arrays (:class:`NeighbourLists`, :class:`HydroArrays`, :class:`HydroConstants`)
 built by one function each (docs/schemes.md).
 The loops expect particle arrays in the tree's order (``tree.order`` = identity);
@@ -118,12 +118,14 @@ class HydroArrays(NamedTuple):
 
 
 class HydroConstants(NamedTuple):
-    """Run constants of the loops: periodic ``box_size`` (3,), ``gamma``, the conductivity's
-    ``alpha_cond_max`` and ``cond_prefactor`` and whether it is on (``conductivity``, a run-time
-    switch of the force loop), the viscosity's ``beta``, and the scheme's parameters as a tuple
-    of floats (:func:`disph.hydro.schemes.parameters`)."""
+    """Run constants of the loops: ``box_size`` (3,) and whether the box is ``periodic`` (a run-time
+    switch of the loops), ``gamma``, the conductivity's ``alpha_cond_max`` and ``cond_prefactor``
+    and whether it is on (``conductivity``, a run-time switch of the force loop), the viscosity's
+    ``beta``, and the scheme's parameters as a tuple of floats
+    (:func:`disph.hydro.schemes.parameters`)."""
 
     box_size: np.ndarray
+    periodic: bool
     gamma: float
     alpha_cond_max: float
     cond_prefactor: float
@@ -214,6 +216,19 @@ def _column_tuple(typingctx, table, row, col, length):
     return signature, codegen
 
 
+@nb.njit(inline="always", cache=True)
+def _leaf_candidates(dim, periodic, box_size, x, h, flag, leaf, li, offsets, nodes, node_start, node_count, bbox_min,
+                     bbox_max, symmetric):
+    """:func:`disph.neighbours.leaf_candidates` with ``periodic`` a run-time switch: each branch
+    calls it with a constant, so both compiled versions are the ones a constant would give and
+    one compiled pair loop serves periodic and open boxes."""
+    if periodic:
+        return leaf_candidates(dim, True, box_size, x, h, flag, leaf, li, offsets, nodes, node_start, node_count,
+                               bbox_min, bbox_max, symmetric)
+    return leaf_candidates(dim, False, box_size, x, h, flag, leaf, li, offsets, nodes, node_start, node_count,
+                           bbox_min, bbox_max, symmetric)
+
+
 # Rows of the density pass's pair table (column t = neighbour t of particle i): r^2, dx (3), m_j,
 # u_j, v_j (3).  Gathered once, the pair arithmetic then reads one contiguous table and writes
 # another, which the compiler vectorises (with more separate arrays it gives up).
@@ -273,7 +288,7 @@ def _density_pair_terms(kid, dim, vi0, vi1, vi2, u_i, hinv, pairs, count, terms)
 _DENSITY_TERMS = 9
 
 
-def _make_density_loop(scheme_key, n_state, kid, dim, periodic, use_balsara):
+def _make_density_loop(scheme_key, n_state, kid, dim, use_balsara):
     # The scheme's calls stay in this body: they resolve the closure's scheme key at compile
     # time, which a module-level helper would not see (and a closure helper would defeat the cache).
     # Per leaf: one gather of candidates; per group of GROUP_SIZE particles: the candidates
@@ -289,11 +304,11 @@ def _make_density_loop(scheme_key, n_state, kid, dim, periodic, use_balsara):
                                                       arrays.alpha_cond)
         pressure, density_scheme, soundspeed = arrays.pressure, arrays.density_scheme, arrays.soundspeed
         neighbour_count = arrays.neighbour_count
-        box_size, gamma, params, alpha_cond_max = (constants.box_size, constants.gamma, constants.scheme,
-                                                   constants.alpha_cond_max)
+        box_size, periodic, gamma, params, alpha_cond_max = (constants.box_size, constants.periodic, constants.gamma,
+                                                             constants.scheme, constants.alpha_cond_max)
         for li in nb.prange(leaves.size):
             leaf = leaves[li]
-            m, centre, rel_x, rel_y, rel_z, index = leaf_candidates(
+            m, centre, rel_x, rel_y, rel_z, index = _leaf_candidates(
                 dim, periodic, box_size, x, h, active, leaf, np.int64(li), offsets, nodes, node_start, node_count,
                 bbox_min, bbox_max, False)
             if m < 0:
@@ -496,7 +511,7 @@ def _force_sums(with_conductivity, terms, count, vsig_max):
     return ax, ay, az, dudt, vsig_max
 
 
-def _make_force_loop(scheme_key, n_state, kid, dim, periodic):
+def _make_force_loop(scheme_key, n_state, kid, dim):
     # Long for the same reason as the density loop (the scheme's pair call needs the closure key).
     # Per leaf: one gather of candidates; per group of GROUP_SIZE particles: a table of the narrowed
     # candidates and their fields; per particle: the pair terms of every candidate of the table
@@ -513,11 +528,11 @@ def _make_force_loop(scheme_key, n_state, kid, dim, periodic):
         pressure, state, soundspeed = arrays.pressure, arrays.state, arrays.soundspeed
         balsara, alpha_visc, alpha_cond = arrays.balsara, arrays.alpha_visc, arrays.alpha_cond
         acceleration, du_dt, signal_velocity = arrays.acceleration, arrays.du_dt, arrays.signal_velocity
-        box_size, gamma, params = constants.box_size, constants.gamma, constants.scheme
+        box_size, periodic, gamma, params = constants.box_size, constants.periodic, constants.gamma, constants.scheme
         beta, cond_prefactor, use_conductivity = constants.beta, constants.cond_prefactor, constants.conductivity
         for li in nb.prange(leaves.size):
             leaf = leaves[li]
-            m, centre, rel_x, rel_y, rel_z, index = leaf_candidates(
+            m, centre, rel_x, rel_y, rel_z, index = _leaf_candidates(
                 dim, periodic, box_size, x, h, active, leaf, np.int64(li), offsets, nodes, node_start, node_count,
                 bbox_min, bbox_max, True)
             if m < 0:
@@ -574,11 +589,11 @@ def _loop(make, *key):
     return _LOOP_CACHE[make, key]
 
 
-def _loops(scheme_key, n_state, kid, dim, periodic, use_balsara):
-    """(density loop, force loop, predictor) for one configuration; conductivity is a run-time
-    switch of the force loop (:class:`HydroConstants`)."""
-    return (_loop(_make_density_loop, scheme_key, n_state, kid, dim, periodic, use_balsara),
-            _loop(_make_force_loop, scheme_key, n_state, kid, dim, periodic),
+def _loops(scheme_key, n_state, kid, dim, use_balsara):
+    """(density loop, force loop, predictor) for one configuration; periodicity and conductivity
+    are run-time switches (:class:`HydroConstants`)."""
+    return (_loop(_make_density_loop, scheme_key, n_state, kid, dim, use_balsara),
+            _loop(_make_force_loop, scheme_key, n_state, kid, dim),
             _loop(_make_predict_loop, scheme_key, n_state))
 
 
@@ -663,15 +678,14 @@ class HydroSolver:
         self._kid = kernel_id(config.kernel)
         self._box = np.asarray(config.box_size, dtype=np.float64)
         self._n_state = len(self.scheme.STATE)
-        self._constants = HydroConstants(self._box, float(config.gamma), float(config.conductivity.alpha_max),
-                                         float(config.conductivity.prefactor), bool(config.conductivity.enabled),
-                                         float(config.viscosity.beta),
+        self._constants = HydroConstants(self._box, bool(config.periodic), float(config.gamma),
+                                         float(config.conductivity.alpha_max), float(config.conductivity.prefactor),
+                                         bool(config.conductivity.enabled), float(config.viscosity.beta),
                                          schemes.parameters(self.scheme, dict(config.scheme_parameters)))
         self._tree = None  # the kept tree (identity order) and the particle set it was built for
         self._tree_owner = None
         self._density_loop, self._force_loop, self._predict_loop = _loops(
-            schemes.key(self.scheme), self._n_state, self._kid, config.dim, config.periodic,
-            config.viscosity.balsara and config.dim > 1,
+            schemes.key(self.scheme), self._n_state, self._kid, config.dim, config.viscosity.balsara and config.dim > 1,
         )
         self._scratch = (np.empty(0), np.empty(0))
 
