@@ -24,6 +24,7 @@ from ..kernels import VOLUME_UNIT_SPHERE
 from ..neighbours import initial_smoothing_length
 from ..simulation import TimeSettings
 from .comm import world
+from .launch import ABORT_GRACE_SECONDS
 from .rows import pack_rows, send_rows, subset, unpack_rows
 from .run import DistributedSimulation, check_unique_ids
 
@@ -132,6 +133,8 @@ def main(argv=None) -> int:
     except Exception:
         traceback.print_exc()
         sys.stderr.flush()
+        # the launcher drops output it has not yet forwarded when MPI_Abort ends the job
+        time.sleep(ABORT_GRACE_SECONDS)
         comm.abort(1)
         return 1
     if comm.rank == 0:
