@@ -429,21 +429,29 @@ def _walk_leaf(dim, periodic, box_size, leaf, radius_leaf, first_child, num_chil
 
 
 @nb.njit(cache=True, parallel=True)
-def _interaction_lists(
+def _interaction_list_rows(
     dim, periodic, box_size, leaves, first_child, num_children, bbox_min, bbox_max, node_hmax,
-    search_radius, symmetric, leaf_mask, counts_only, offsets, out,
+    search_radius, symmetric, rows, slots,
 ):
-    nleaves = leaves.size
-    counts = np.zeros(nleaves, dtype=np.int64)
-    for li in nb.prange(nleaves):
-        if not leaf_mask[li]:
-            continue
+    """Walk the leaves ``rows`` (positions in ``leaves``) in parallel, leaf ``rows[k]``'s list into
+    ``slots[k]``; returns their lengths, -1 where a list overflowed its row."""
+    found = np.empty(rows.size, dtype=np.int64)
+    for k in nb.prange(rows.size):
+        li = rows[k]
         stack = np.empty(4096, dtype=np.int64)
-        write = offsets[li] if not counts_only else 0
-        target = out if not counts_only else out[:0]
-        counts[li] = _walk_leaf(dim, periodic, box_size, leaves[li], search_radius[li], first_child, num_children,
-                                bbox_min, bbox_max, node_hmax, symmetric, stack, target, write)
-    return counts
+        found[k] = _walk_leaf(dim, periodic, box_size, leaves[li], search_radius[li], first_child, num_children,
+                              bbox_min, bbox_max, node_hmax, symmetric, stack, slots[k], 0)
+    return found
+
+
+@nb.njit(cache=True)
+def _gather_rows(rows, found, slots, offsets, out):
+    """Copy the walked lists ``slots[k, :found[k]]`` of leaves ``rows[k]`` to their CSR places."""
+    for k in range(rows.size):
+        if found[k] >= 0:
+            start = offsets[rows[k]]
+            for q in range(found[k]):
+                out[start + q] = slots[k, q]
 
 
 @nb.njit(cache=True)
@@ -472,7 +480,10 @@ def _interaction_lists_serial(
 
 SERIAL_LIST_LEAVES = 32
 """Masks of fewer leaves get their interaction lists from one serial pass (block steps with few
-active particles); more leaves use the two-pass parallel walk (count, then fill)."""
+active particles); more leaves are walked in parallel, each into its own row of a table."""
+
+LIST_ROW_WIDTH = 64
+"""First width of those rows (leaves); lists that overflow it are walked again in rows four times as wide."""
 
 
 def interaction_lists(tree: Octree, search_radius: np.ndarray, symmetric: bool, leaf_mask: np.ndarray | None = None):
@@ -492,18 +503,29 @@ def interaction_lists(tree: Octree, search_radius: np.ndarray, symmetric: bool, 
     leaf_mask = np.ascontiguousarray(leaf_mask, dtype=np.bool_)
     args = (
         tree.dim, tree.periodic, tree.box_size, tree.leaves, tree.node_first_child, tree.node_num_children,
-        tree.node_bbox_min, tree.node_bbox_max, tree.node_hmax, search_radius, symmetric, leaf_mask,
+        tree.node_bbox_min, tree.node_bbox_max, tree.node_hmax, search_radius, symmetric,
     )
     offsets = np.zeros(tree.leaves.size + 1, dtype=np.int64)
     masked = int(np.count_nonzero(leaf_mask))
     if masked < SERIAL_LIST_LEAVES:
-        nodes = _interaction_lists_serial(*args, offsets, 64 * masked)
+        nodes = _interaction_lists_serial(*args, leaf_mask, offsets, 64 * masked)
         return offsets, nodes
-    dummy = np.zeros(1, dtype=np.int64)
-    counts = _interaction_lists(*args, True, offsets, dummy)
-    np.cumsum(counts, out=offsets[1:])
+    # One walk per leaf (no counting pass): each list goes into its own row, and the few that do
+    # not fit are walked again in wider rows.
+    walked = []
+    rows = np.flatnonzero(leaf_mask).astype(np.int64)
+    width = LIST_ROW_WIDTH
+    while rows.size:
+        slots = np.empty((rows.size, width), dtype=np.int64)
+        found = _interaction_list_rows(*args, rows, slots)
+        walked.append((rows, found, slots))
+        offsets[rows + 1] = np.maximum(found, 0)
+        rows = rows[found < 0]
+        width *= 4
+    np.cumsum(offsets[1:], out=offsets[1:])
     nodes = np.empty(offsets[-1], dtype=np.int64)
-    _interaction_lists(*args, False, offsets, nodes)
+    for rows, found, slots in walked:
+        _gather_rows(rows, found, slots, offsets, nodes)
     return offsets, nodes
 
 
