@@ -81,6 +81,8 @@ class GravityTree:
         """Re-point the kept tree's order at the species' current order; False if impossible."""
         if self.tree is None or len(ids) != len(self.ids) or any(i is None for i in ids):
             return False
+        if all(then.shape == now.shape and np.array_equal(then, now) for then, now in zip(self.ids, ids)):
+            return True  # the species kept their order (most block steps): nothing to re-point
         order = self.tree.order
         new_order = np.empty_like(order)
         offset = 0

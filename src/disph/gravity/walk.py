@@ -374,11 +374,24 @@ def _group_box(targets, t0, t1, xs, ys, zs):
     return bx0, by0, bz0, bx1, by1, bz1
 
 
+# The lane loops run LANE_MULTIPLE targets per vector iteration; a group's last few targets would
+# otherwise go through the loops' scalar remainder, which costs about as much per target as a whole
+# vector iteration.  Lane groups are padded up to a multiple with copies of their last target
+# (computed, never written back).
+LANE_MULTIPLE = 4
+
+
+@nb.njit(inline="always")
+def _padded_lanes(nt):
+    return nt if nt < _LANE_MIN else (nt + LANE_MULTIPLE - 1) // LANE_MULTIPLE * LANE_MULTIPLE
+
+
 @nb.njit(cache=True)
-def _load_targets(targets, t0, t1, xs, ys, zs, e2s, tile, acc_tile):
-    """Copy the group's targets into ``tile`` (rows x, y, z, eps^2) and zero ``acc_tile``."""
-    for t in range(t1 - t0):
-        k = targets[t0 + t]
+def _load_targets(targets, t0, t1, lanes, xs, ys, zs, e2s, tile, acc_tile):
+    """Copy the group's targets into ``tile`` (rows x, y, z, eps^2), lanes past the last target
+    ``t1 - t0 .. lanes - 1`` repeating the last one, and zero ``acc_tile``."""
+    for t in range(lanes):
+        k = targets[min(t0 + t, t1 - 1)]
         tile[0, t] = xs[k]
         tile[1, t] = ys[k]
         tile[2, t] = zs[k]
@@ -468,12 +481,13 @@ def walk_groups(xs, ys, zs, ms, e2s, targets, group_offsets, first_child, num_ch
                 work = np.empty((4, pcap))
             list_sizes[g, 0] = npart
             list_sizes[g, 1] = ncell
-            if t1 - t0 > tile.shape[1]:
-                tile = np.empty((4, t1 - t0))
-                acc_tile = np.empty((4, t1 - t0))
-            _load_targets(targets, t0, t1, xs, ys, zs, e2s, tile, acc_tile)
+            lanes = _padded_lanes(t1 - t0)
+            if lanes > tile.shape[1]:
+                tile = np.empty((4, lanes))
+                acc_tile = np.empty((4, lanes))
+            _load_targets(targets, t0, t1, lanes, xs, ys, zs, e2s, tile, acc_tile)
             if t1 - t0 >= _LANE_MIN:
-                _sum_group_lanes(t1 - t0, tile, acc_tile, npart, plist, ncell, clist, quadrupole, fast)
+                _sum_group_lanes(lanes, tile, acc_tile, npart, plist, ncell, clist, quadrupole, fast)
             else:
                 _sum_group_one_by_one(t1 - t0, tile, acc_tile, npart, plist, ncell, clist, quadrupole, fast, work)
             for t in range(t1 - t0):
