@@ -260,8 +260,8 @@ def test_narrowed_group_candidates_keep_every_pair_in_order(symmetric):
     x[m + 3] = (0.9, 0.9, 0.9)
     box = group_box(3, x, np.zeros(3), h, flag, m, m + 8)
     outs = [np.empty(m) for _ in range(3)] + [np.empty(m, dtype=np.int64)]
-    count = narrow_candidates(3, box, h, symmetric, rel[:, 0].copy(), rel[:, 1].copy(), rel[:, 2].copy(), index, m,
-                              np.empty(m), np.empty(m, dtype=np.int64), *outs)
+    count = narrow_candidates(3, box, h, symmetric, False, np.zeros(3), rel[:, 0].copy(), rel[:, 1].copy(),
+                              rel[:, 2].copy(), index, m, np.empty(m), np.empty(m, dtype=np.int64), *outs)
     kept = list(outs[3][:count])
     needed = []
     for k in range(m):

@@ -102,8 +102,9 @@ def _insertion_select(values, k):
 
 
 @nb.njit(inline="always", cache=True)
-def _candidate_distances(dim, periodic, box_size, xi0, xi1, xi2, cand_x, cand_y, cand_z, m, r2_buf):
-    """r2_buf[k] = |x_i - x_k|^2 for the first m candidates at absolute positions ``cand_*``.
+def nearest_image_distances(dim, periodic, box_size, xi0, xi1, xi2, cand_x, cand_y, cand_z, m, r2_buf):
+    """r2_buf[k] = |x_i - x_k|^2 for the first m candidates at positions ``cand_*`` (absolute, or
+    all relative to one point as ``x_i`` is).
 
     Periodic: per dimension s = x_i - x_k, minus the box length L if s > L/2, plus L if
     s < -L/2 (the nearest image), written with selects instead of branches so that the loop
@@ -213,7 +214,7 @@ def _solve_particle(i, mode, kernel_id, dim, periodic, box_size, x, smoothing_le
     h = smoothing_length[i]
     xi1 = x[i, 1] if dim > 1 else 0.0
     xi2 = x[i, 2] if dim > 2 else 0.0
-    _candidate_distances(dim, periodic, box_size, x[i, 0], xi1, xi2, cand_x, cand_y, cand_z, mg, r2_buf)
+    nearest_image_distances(dim, periodic, box_size, x[i, 0], xi1, xi2, cand_x, cand_y, cand_z, mg, r2_buf)
     rmax2 = rmax * rmax
     m = _compact_below(r2_buf, mg, rmax2, buf)  # the candidates within rmax, in list order
     if mode == COUNT:
@@ -281,8 +282,8 @@ def _solve_leaf(
         if box[6] < 0.0:
             continue  # no pending particle in the group
         box = (box[0], box[1], box[2], box[3], box[4], box[5], reach)
-        mg = narrow_candidates(dim, box, smoothing_length, False, rel_x, rel_y, rel_z, index, m, r2_buf, keep,
-                               group_x, group_y, group_z, group_index)
+        mg = narrow_candidates(dim, box, smoothing_length, False, False, box_size, rel_x, rel_y, rel_z, index, m,
+                               r2_buf, keep, group_x, group_y, group_z, group_index)
         for t in range(mg):
             j = group_index[t]
             cand_x[t] = x[j, 0]
@@ -561,7 +562,10 @@ def leaf_candidates(dim, periodic, box_size, x, h, flag, leaf, li, offsets, node
     """Candidate buffers of one leaf for the neighbour loops (see :func:`gather_leaf_candidates`).
 
     The reach is the largest support of the leaf's flagged particles.  Returns
-    ``(m, centre, rel_x, rel_y, rel_z, index)``; ``m = -1`` when no particle of the leaf is flagged.
+    ``(m, centre, rel_x, rel_y, rel_z, index, wide)``; ``m = -1`` when no particle of the leaf is
+    flagged.  ``wide`` (periodic boxes only): the images about the leaf centre may not be the
+    nearest ones about each particle (:func:`images_about_centre_suffice`), so the loops take
+    them per particle (:func:`narrow_candidates` with ``wrap``).
     Callers in a ``prange`` pass ``np.int64(li)`` (the index is uint64 there: a second compiled copy).
     """
     reach = 0.0
@@ -573,7 +577,7 @@ def leaf_candidates(dim, periodic, box_size, x, h, flag, leaf, li, offsets, node
                 reach = h[i]
     centre = np.zeros(3)
     if not any_flag:
-        return -1, centre, np.empty(0), np.empty(0), np.empty(0), np.empty(0, dtype=np.int64)
+        return -1, centre, np.empty(0), np.empty(0), np.empty(0), np.empty(0, dtype=np.int64), False
     total = count_leaf_candidates(li, offsets, nodes, node_count)
     rel_x = np.empty(total)
     rel_y = np.empty(total)
@@ -581,7 +585,26 @@ def leaf_candidates(dim, periodic, box_size, x, h, flag, leaf, li, offsets, node
     index = np.empty(total, dtype=np.int64)
     m = gather_leaf_candidates(dim, periodic, box_size, x, h, leaf, li, offsets, nodes, node_start, node_count,
                                bbox_min, bbox_max, reach, symmetric, centre, rel_x, rel_y, rel_z, index)
-    return m, centre, rel_x, rel_y, rel_z, index
+    wide = False
+    if periodic:
+        pair_reach = reach
+        if symmetric and images_about_centre_suffice(dim, box_size, bbox_min, bbox_max, leaf, reach):
+            for k in range(m):  # pairs reach max(H_i, H_j)
+                pair_reach = max(pair_reach, h[index[k]])
+        wide = not images_about_centre_suffice(dim, box_size, bbox_min, bbox_max, leaf, pair_reach)
+    return m, centre, rel_x, rel_y, rel_z, index, wide
+
+
+@nb.njit(inline="always", cache=True)
+def images_about_centre_suffice(dim, box_size, bbox_min, bbox_max, leaf, pair_reach):
+    """Whether the image of each candidate nearest to the leaf centre is its nearest image about
+    every particle of the leaf, for pairs closer than ``pair_reach``: true when, along every axis,
+    ``pair_reach`` + half the leaf box stays below half the periodic box (then any other image is
+    more than half a box from the centre).  With a margin of 1e-10 relative for round-off."""
+    for d in range(dim):
+        if pair_reach * (1.0 + 1e-10) + 0.5 * (bbox_max[leaf, d] - bbox_min[leaf, d]) >= 0.5 * box_size[d]:
+            return False
+    return True
 
 
 @nb.njit(inline="always", cache=True)
@@ -646,25 +669,43 @@ def group_box(dim, x, centre, h, flag, lo, hi):
 
 
 @nb.njit(inline="always", cache=True)
-def narrow_candidates(dim, box, h, symmetric, rel_x, rel_y, rel_z, index, m, gap2_buf, keep, out_x, out_y, out_z,
-                      out_index):
+def _nearest_image(s, centre, length):
+    """The image of coordinate ``s`` (within a box length of ``centre``) nearest to ``centre``;
+    ``s`` itself, bit for bit, when that is it."""
+    return s - length if s - centre > 0.5 * length else (s + length if s - centre < -0.5 * length else s)
+
+
+@nb.njit(inline="always", cache=True)
+def narrow_candidates(dim, box, h, symmetric, wrap, box_size, rel_x, rel_y, rel_z, index, m, gap2_buf, keep, out_x,
+                      out_y, out_z, out_index):
     """The leaf candidates ``0:m`` closer than the group's reach (``max(reach, h_j)`` when
     ``symmetric``) to the group ``box`` of :func:`group_box`, copied in their order to
     ``out_*``; returns their number.
 
     Exact, not approximate: per dimension the gap to the box is at most |x_i - x_j| for every i
     in the box, with the same rounded differences the pair loops use, so every pair those loops
-    accept survives, and in the same order (the loops' sums are unchanged)."""
+    accept survives, and in the same order (the loops' sums are unchanged).
+
+    ``wrap`` (a periodic box of lengths ``box_size``, a group of one particle): each candidate is
+    first moved to its image nearest to the particle (theory.md §1.2, minimum image), for leaves
+    whose images about the centre may be the wrong ones (:func:`leaf_candidates`' ``wide``)."""
     b_lo0, b_lo1, b_lo2, b_hi0, b_hi1, b_hi2, reach = box
     reach2 = reach * reach
+    src_x, src_y, src_z = rel_x, rel_y, rel_z
+    if wrap:
+        for k in range(m):
+            out_x[k] = _nearest_image(rel_x[k], b_lo0, box_size[0])
+            out_y[k] = _nearest_image(rel_y[k], b_lo1, box_size[1]) if dim > 1 else rel_y[k]
+            out_z[k] = _nearest_image(rel_z[k], b_lo2, box_size[2]) if dim > 2 else rel_z[k]
+        src_x, src_y, src_z = out_x, out_y, out_z
     for k in range(m):  # branch-free, vectorisable
-        g0 = max(max(b_lo0 - rel_x[k], rel_x[k] - b_hi0), 0.0)
+        g0 = max(max(b_lo0 - src_x[k], src_x[k] - b_hi0), 0.0)
         gap2 = g0 * g0
         if dim > 1:
-            g1 = max(max(b_lo1 - rel_y[k], rel_y[k] - b_hi1), 0.0)
+            g1 = max(max(b_lo1 - src_y[k], src_y[k] - b_hi1), 0.0)
             gap2 += g1 * g1
         if dim > 2:
-            g2 = max(max(b_lo2 - rel_z[k], rel_z[k] - b_hi2), 0.0)
+            g2 = max(max(b_lo2 - src_z[k], src_z[k] - b_hi2), 0.0)
             gap2 += g2 * g2
         gap2_buf[k] = gap2
     count = 0
@@ -675,10 +716,10 @@ def narrow_candidates(dim, box, h, symmetric, rel_x, rel_y, rel_z, index, m, gap
             count += 1 if gap2_buf[k] < max(reach2, h_k * h_k) else 0
     else:
         count = compact_within(gap2_buf, m, reach2, keep)
-    for t in range(count):
+    for t in range(count):  # in place when wrapped: keep[t] >= t
         k = keep[t]
-        out_x[t] = rel_x[k]
-        out_y[t] = rel_y[k]
-        out_z[t] = rel_z[k]
+        out_x[t] = src_x[k]
+        out_y[t] = src_y[k]
+        out_z[t] = src_z[k]
         out_index[t] = index[k]
     return count

@@ -8,6 +8,9 @@ from reference import reference_hydro
 from disph.hydro import schemes
 from disph.hydro.conductivity import ConductivityParams
 from disph.hydro.engine import HydroConfig, HydroSolver
+from disph.ics.lattice import cubic_lattice
+from disph.ics.problems import sod_tube_3d
+from disph.kernels import kernel_value
 from disph.particles import make_gas
 
 SCHEME_NAMES = schemes.names()
@@ -153,3 +156,58 @@ def test_block_step_on_the_kept_tree_equals_a_new_tree(scheme):
     for name in ("smoothing_length", "density", "pressure", "acceleration_hydro", "du_dt"):
         mine, other = getattr(gas, name)[active], getattr(fresh, name)[back][active]
         assert np.abs(mine - other).max() <= 1e-11 * np.abs(other).max(), name
+
+
+def minimum_image_separations(x, rows, box):
+    """x[rows] - x for every particle, each component at its nearest periodic image."""
+    dx = x[rows, None, :] - x[None, :, :]
+    return dx - box * np.round(dx / box)
+
+
+def test_narrow_periodic_box_finds_every_minimum_image_neighbour():
+    """A cross-section where a support plus half a leaf exceeds half the box (H = 0.78 of the half
+    width): images about the leaf centre are not every particle's nearest ones.  The neighbour count
+    of every particle is exactly the brute-force minimum-image count, the density its sum, and the
+    time-step limiter's bin the minimum over the pairs r < max(H_i, H_j)."""
+    problem = sod_tube_3d(16, cross_section_cells=8)
+    gas, box = problem.gas, np.asarray(problem.box_size)
+    solver = HydroSolver(HydroConfig(scheme="disph", dim=3, gamma=problem.gamma, periodic=True,
+                                     box_size=problem.box_size))
+    solver.compute(gas)
+    bins = np.where(np.random.default_rng(4).random(len(gas)) < 0.01, 0, 11)  # few low bins: each pair counts
+    limited = solver.limited_bins(gas, bins, 2)
+    x, h = gas.positions, gas.smoothing_length
+    assert h.max() > 0.7 * 0.5 * box[1:].min()  # the case in question
+    for lo in range(0, len(gas), 1024):  # in chunks: (1024, N) separations at a time
+        rows = np.arange(lo, min(lo + 1024, len(gas)))
+        r = np.sqrt((minimum_image_separations(x, rows, box) ** 2).sum(-1))
+        assert np.array_equal(gas.neighbour_count[rows], (r < h[rows, None]).sum(1))
+        rho = (gas.masses[None, :] * kernel_value(r, h[rows, None], 3)).sum(1)
+        # the same terms summed in another order: round-off of ~128 terms
+        np.testing.assert_allclose(gas.density[rows], rho, rtol=1e-13, atol=0)
+        pairs = r < np.maximum(h[rows, None], h[None, :])
+        assert np.array_equal(limited[rows], np.minimum(bins[rows], 2 + np.where(pairs, bins, 99).min(1)))
+
+
+@pytest.mark.parametrize("scheme", SCHEME_NAMES)
+def test_engine_matches_reference_in_a_narrow_periodic_box(scheme):
+    """Density and force (pairs r < max(H_i, H_j)) against the O(N^2) reference on a jittered
+    lattice in a (2, 1, 1) box, 8 spacings across: supports reach 0.8 of the half width."""
+    rng = np.random.default_rng(31)
+    box = (2.0, 1.0, 1.0)
+    x = cubic_lattice([16, 8, 8], [0.0, 0.0, 0.0], box, jitter=0.2, rng=rng)
+    n = len(x)
+    gas = make_gas(x, rng.normal(0, 1, (n, 3)), np.full(n, 2.0 / n), rng.uniform(1, 3, n),
+                   alpha_visc=rng.uniform(0.1, 1.0, n))
+    x0, v0, m0, u0, a0 = (gas.positions.copy(), gas.velocities.copy(), gas.masses.copy(),
+                          gas.internal_energy.copy(), gas.alpha_visc.copy())
+    HydroSolver(HydroConfig(scheme=scheme, dim=3, periodic=True, box_size=box,
+                            conductivity=ConductivityParams(enabled=True))).compute(gas)
+    assert gas.smoothing_length.max() > 0.7 * 0.5
+    ids = gas.ids
+    ref = reference_hydro(x0[ids], v0[ids], m0[ids], u0[ids], gas.smoothing_length, a0[ids], scheme, 3, 5 / 3,
+                          box=box, conductivity=True)
+    for name, mine in [("density", gas.density), ("acc", gas.acceleration_hydro), ("du_dt", gas.du_dt),
+                       ("div_v", gas.div_v), ("alpha_cond", gas.alpha_cond)]:
+        # as test_engine_matches_reference: the same sums in another order
+        assert np.abs(mine - ref[name]).max() <= 1e-11 * np.abs(ref[name]).max(), name

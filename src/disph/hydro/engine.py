@@ -5,7 +5,11 @@ Two loops, both gathers over the leaf interaction lists of :mod:`disph.tree`,
 candidates are narrowed once more for each run of ``GROUP_SIZE`` particles
 (:func:`disph.neighbours.narrow_candidates`); the pair arithmetic runs over contiguous
 tables (vectorised) and the sums follow in neighbour order, so the results do not
-depend on the grouping, the thread count or the numba cache state:
+depend on the grouping, the thread count or the numba cache state.  Candidates are
+stored at their image nearest to the leaf centre; in a periodic box where a support plus
+half the leaf reaches half the box that need not be each particle's nearest image, and such
+leaves run in groups of one particle with the images taken about it
+(:func:`disph.neighbours.leaf_candidates`, ``wide``).
 
 1. **density** (j with r_ij < H_i): rho, number density n, their H derivatives,
    div v, |curl v|, |grad u|, and the scheme's extra sums; then the scheme's
@@ -44,6 +48,7 @@ from ..neighbours import (
     group_box,
     leaf_candidates,
     narrow_candidates,
+    nearest_image_distances,
     smoothing_length_from_tree,
     solve_smoothing_lengths,
 )
@@ -308,24 +313,25 @@ def _make_density_loop(scheme_key, n_state, kid, dim, use_balsara):
                                                              constants.scheme, constants.alpha_cond_max)
         for li in nb.prange(leaves.size):
             leaf = leaves[li]
-            m, centre, rel_x, rel_y, rel_z, index = _leaf_candidates(
+            m, centre, rel_x, rel_y, rel_z, index, wide = _leaf_candidates(
                 dim, periodic, box_size, x, h, active, leaf, np.int64(li), offsets, nodes, node_start, node_count,
                 bbox_min, bbox_max, False)
             if m < 0:
                 continue
+            group_size = 1 if wide else GROUP_SIZE  # wide: nearest images per particle
             r2_buf = np.empty(m)
             within = np.empty(m, dtype=np.int64)
             group_x, group_y, group_z = np.empty(m), np.empty(m), np.empty(m)
             group_index = np.empty(m, dtype=np.int64)
             pairs = np.zeros((_V + 3, m))
             terms = np.zeros((_DENSITY_TERMS, m))
-            for lo in range(node_start[leaf], node_start[leaf] + node_count[leaf], GROUP_SIZE):
-                hi = min(lo + GROUP_SIZE, node_start[leaf] + node_count[leaf])
+            for lo in range(node_start[leaf], node_start[leaf] + node_count[leaf], group_size):
+                hi = min(lo + group_size, node_start[leaf] + node_count[leaf])
                 box = group_box(dim, x, centre, h, active, lo, hi)
                 if box[6] < 0.0:
                     continue  # no active particle in the group
-                mg = narrow_candidates(dim, box, h, False, rel_x, rel_y, rel_z, index, m, r2_buf, within, group_x,
-                                       group_y, group_z, group_index)
+                mg = narrow_candidates(dim, box, h, False, wide, box_size, rel_x, rel_y, rel_z, index, m, r2_buf,
+                                       within, group_x, group_y, group_z, group_index)
                 for i in range(lo, hi):
                     if not active[i]:
                         continue
@@ -407,15 +413,16 @@ _GC, _GRHO, _GALPHA, _GBALSARA, _GALPHA_COND, _GP, _GSTATE = 12, 13, 14, 15, 16,
 
 
 @nb.njit(inline="always", cache=True)
-def _force_group_table(dim, n_state, use_conductivity, x, h, flag, centre, lo, hi, rel_x, rel_y, rel_z, index, m,
-                       scratch, keep, group_index, mass, u, v, soundspeed, rho, alpha_visc, balsara, alpha_cond,
-                       pressure, state, table):
-    """The group ``lo:hi``'s candidates (symmetric reach) and their fields in ``table[:, :count]``
-    (rows above); returns count, -1 when no particle of the group is flagged."""
+def _force_group_table(dim, n_state, use_conductivity, x, h, flag, centre, lo, hi, wrap, box_size, rel_x, rel_y,
+                       rel_z, index, m, scratch, keep, group_index, mass, u, v, soundspeed, rho, alpha_visc, balsara,
+                       alpha_cond, pressure, state, table):
+    """The group ``lo:hi``'s candidates (symmetric reach; ``wrap``: see :func:`narrow_candidates`) and
+    their fields in ``table[:, :count]`` (rows above); returns count, -1 when no particle of the
+    group is flagged."""
     box = group_box(dim, x, centre, h, flag, lo, hi)
     if box[6] < 0.0:
         return -1
-    count = narrow_candidates(dim, box, h, True, rel_x, rel_y, rel_z, index, m, scratch, keep,
+    count = narrow_candidates(dim, box, h, True, wrap, box_size, rel_x, rel_y, rel_z, index, m, scratch, keep,
                               table[_GX], table[_GX + 1], table[_GX + 2], group_index)
     for s in range(count):
         j = group_index[s]
@@ -532,21 +539,22 @@ def _make_force_loop(scheme_key, n_state, kid, dim):
         beta, cond_prefactor, use_conductivity = constants.beta, constants.cond_prefactor, constants.conductivity
         for li in nb.prange(leaves.size):
             leaf = leaves[li]
-            m, centre, rel_x, rel_y, rel_z, index = _leaf_candidates(
+            m, centre, rel_x, rel_y, rel_z, index, wide = _leaf_candidates(
                 dim, periodic, box_size, x, h, active, leaf, np.int64(li), offsets, nodes, node_start, node_count,
                 bbox_min, bbox_max, True)
             if m < 0:
                 continue
+            group_size = 1 if wide else GROUP_SIZE  # wide: nearest images per particle
             scratch = np.empty(m)
             keep = np.empty(m, dtype=np.int64)
             group_index = np.empty(m, dtype=np.int64)
             table = np.zeros((_GSTATE + n_state, m))
             terms = np.zeros((_FORCE_TERMS, m))
-            for lo in range(node_start[leaf], node_start[leaf] + node_count[leaf], GROUP_SIZE):
-                hi = min(lo + GROUP_SIZE, node_start[leaf] + node_count[leaf])
-                mg = _force_group_table(dim, n_state, use_conductivity, x, h, active, centre, lo, hi, rel_x, rel_y,
-                                        rel_z, index, m, scratch, keep, group_index, mass, u, v, soundspeed, rho,
-                                        alpha_visc, balsara, alpha_cond, pressure, state, table)
+            for lo in range(node_start[leaf], node_start[leaf] + node_count[leaf], group_size):
+                hi = min(lo + group_size, node_start[leaf] + node_count[leaf])
+                mg = _force_group_table(dim, n_state, use_conductivity, x, h, active, centre, lo, hi, wide, box_size,
+                                        rel_x, rel_y, rel_z, index, m, scratch, keep, group_index, mass, u, v,
+                                        soundspeed, rho, alpha_visc, balsara, alpha_cond, pressure, state, table)
                 if mg < 0:
                     continue
                 for i in range(lo, hi):
@@ -914,7 +922,7 @@ def _limit_leaf(li, dim, periodic, flag, leaves, offsets, nodes, node_start, nod
             needed = True
     if not needed:
         return
-    m, centre, rel_x, rel_y, rel_z, index = leaf_candidates(
+    m, centre, rel_x, rel_y, rel_z, index, wide = leaf_candidates(
         dim, periodic, box_size, x, h, flag, leaf, np.int64(li), offsets, nodes, node_start, node_count, bbox_min,
         bbox_max, True)
     if m < 0:
@@ -930,8 +938,12 @@ def _limit_leaf(li, dim, periodic, flag, leaves, offsets, nodes, node_start, nod
             continue
         best = time_bin[i]
         h2_i = h[i] * h[i]
-        fill_distances(dim, x[i, 0] - centre[0], x[i, 1] - centre[1], x[i, 2] - centre[2], rel_x, rel_y, rel_z,
-                       m, r2_buf)
+        if wide:  # nearest images per pair (see leaf_candidates)
+            nearest_image_distances(dim, True, box_size, x[i, 0] - centre[0], x[i, 1] - centre[1],
+                                    x[i, 2] - centre[2], rel_x, rel_y, rel_z, m, r2_buf)
+        else:
+            fill_distances(dim, x[i, 0] - centre[0], x[i, 1] - centre[1], x[i, 2] - centre[2], rel_x, rel_y, rel_z,
+                           m, r2_buf)
         for k in range(m):  # branch-free minimum over the pairs r < max(H_i, H_j)
             candidate = bin_buf[k] if r2_buf[k] < max(h2_i, h2_buf[k]) else best
             best = min(best, candidate)
