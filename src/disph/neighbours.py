@@ -269,8 +269,13 @@ def _solve_leaf(
             # while reach + the leaf's half extent stays below half the box: else no filters
             if reach + 0.5 * (bbox_max[leaf, d] - bbox_min[leaf, d]) >= 0.5 * box_size[d]:
                 reach = np.inf
-    m = gather_leaf_candidates(dim, periodic, box_size, x, smoothing_length, leaf, li, offsets, nodes, node_start,
-                               node_count, bbox_min, bbox_max, reach, False, centre, rel_x, rel_y, rel_z, index)
+    box_lo, box_hi = np.zeros(3), np.zeros(3)
+    leaf_centre_box(dim, bbox_min, bbox_max, leaf, centre, box_lo, box_hi)
+    if reach < np.inf:  # gather about the pending particles only (their groups' boxes lie inside)
+        flagged_box(dim, x, centre, smoothing_length, pending, first, last, box_lo, box_hi)
+    m = gather_leaf_candidates(dim, periodic, box_size, x, smoothing_length, li, offsets, nodes, node_start,
+                               node_count, bbox_min, bbox_max, np.empty(0), centre, box_lo, box_hi, reach, False,
+                               rel_x, rel_y, rel_z, index)
     r2_buf, buf = np.empty(m), np.empty(m)
     keep = np.empty(m, dtype=np.int64)
     group_x, group_y, group_z = np.empty(m), np.empty(m), np.empty(m)
@@ -505,24 +510,84 @@ def count_leaf_candidates(li, offsets, nodes, node_count):
     return total
 
 
-@nb.njit(cache=True)
-def gather_leaf_candidates(dim, periodic, box_size, x, h, leaf, li, offsets, nodes, node_start, node_count,
-                           bbox_min, bbox_max, reach, symmetric, centre, rel_x, rel_y, rel_z, index):
-    """Copy the candidates of one leaf into contiguous buffers, relative to the leaf centre.
-
-    Keeps particle j if the distance from its (nearest-image) position to the leaf's
-    bounding box is below ``reach`` (or ``max(reach, h[j])`` when ``symmetric``).
-    Positions are stored as x_j - centre with the periodic image applied, so the pair
-    loops need no wrapping: dx_ij = (x_i - centre) - rel_j.  Returns the count kept.
-    """
-    half = np.zeros(3)
+@nb.njit(inline="always", cache=True)
+def leaf_centre_box(dim, bbox_min, bbox_max, leaf, centre, box_lo, box_hi):
+    """The centre of a leaf's bounding box into ``centre``, the box relative to it into ``box_lo``,
+    ``box_hi`` (+-half its extent)."""
     for d in range(dim):
         centre[d] = 0.5 * (bbox_min[leaf, d] + bbox_max[leaf, d])
-        half[d] = 0.5 * (bbox_max[leaf, d] - bbox_min[leaf, d])
+        box_hi[d] = 0.5 * (bbox_max[leaf, d] - bbox_min[leaf, d])
+        box_lo[d] = -box_hi[d]
+
+
+@nb.njit(inline="always", cache=True)
+def flagged_box(dim, x, centre, h, flag, first, last, box_lo, box_hi):
+    """The box of the flagged particles of ``first:last`` relative to ``centre`` into ``box_lo``,
+    ``box_hi`` (with the pair loops' rounded differences x_i - centre, as :func:`group_box`:
+    it holds every group's box); returns their largest ``h``, -1 if none is flagged."""
+    reach = -1.0
+    for d in range(dim):
+        box_lo[d] = np.inf
+        box_hi[d] = -np.inf
+    for i in range(first, last):
+        if flag[i]:
+            reach = max(reach, h[i])
+            for d in range(dim):
+                box_lo[d] = min(box_lo[d], x[i, d] - centre[d])
+                box_hi[d] = max(box_hi[d], x[i, d] - centre[d])
+    return reach
+
+
+@nb.njit(inline="always", cache=True)
+def _node_gap2(dim, periodic, box_size, bbox_min, bbox_max, node, centre, box_lo, box_hi):
+    """Squared gap between the box ``box_lo:box_hi`` (relative to ``centre``) and a node's box taken
+    relative to ``centre`` as :func:`gather_leaf_candidates` takes its particles (at the image nearest
+    to ``centre``): a lower bound of every particle's gap there, exactly (the same rounded
+    differences, monotone).  An axis along which the node straddles the wrap point gives no gap."""
+    gap2 = 0.0
+    for d in range(dim):
+        lo = bbox_min[node, d] - centre[d]
+        hi = bbox_max[node, d] - centre[d]
+        if periodic:
+            length = box_size[d]
+            if lo > 0.5 * length:
+                lo -= length
+                hi -= length
+            elif hi < -0.5 * length:
+                lo += length
+                hi += length
+            elif hi > 0.5 * length or lo < -0.5 * length:
+                continue
+        g = max(max(box_lo[d] - hi, lo - box_hi[d]), 0.0)
+        gap2 += g * g
+    return gap2
+
+
+@nb.njit(cache=True)
+def gather_leaf_candidates(dim, periodic, box_size, x, h, li, offsets, nodes, node_start, node_count, bbox_min,
+                           bbox_max, node_hmax, centre, box_lo, box_hi, reach, symmetric, rel_x, rel_y, rel_z,
+                           index):
+    """Copy the candidates of one leaf (its interaction list) into contiguous buffers, relative to
+    ``centre``.
+
+    Keeps particle j if the distance from its position relative to ``centre`` (at the image nearest
+    to it) to the box ``box_lo:box_hi`` (relative to ``centre``: the leaf's box, or the box of the
+    particles a pass computes) is below ``reach`` (or ``max(reach, h[j])`` when ``symmetric``,
+    with ``node_hmax`` bounding h[j] per node, as :func:`disph.tree.update_node_hmax` leaves it);
+    a listed node whose box is that far skips its particles unread.  Positions are stored as
+    x_j - centre with the periodic image applied, so the pair loops need no wrapping:
+    dx_ij = (x_i - centre) - rel_j.  Returns the count kept.
+    """
     m = 0
     for c in range(offsets[li], offsets[li + 1]):
         node = nodes[c]
-        for j in range(node_start[node], node_start[node] + node_count[node]):
+        first = node_start[node]
+        last = first + node_count[node]
+        node_gap2 = _node_gap2(dim, periodic, box_size, bbox_min, bbox_max, node, centre, box_lo, box_hi)
+        node_reach = max(reach, node_hmax[node]) if symmetric else reach
+        if node_gap2 >= node_reach * node_reach:
+            continue
+        for j in range(first, last):
             gap2 = 0.0
             r0 = 0.0
             r1 = 0.0
@@ -541,9 +606,8 @@ def gather_leaf_candidates(dim, periodic, box_size, x, h, leaf, li, offsets, nod
                     r1 = s
                 else:
                     r2 = s
-                g = abs(s) - half[d]
-                if g > 0.0:
-                    gap2 += g * g
+                g = max(max(box_lo[d] - s, s - box_hi[d]), 0.0)
+                gap2 += g * g
             limit = reach
             if symmetric and h[j] > limit:
                 limit = h[j]
@@ -558,40 +622,46 @@ def gather_leaf_candidates(dim, periodic, box_size, x, h, leaf, li, offsets, nod
 
 @nb.njit(cache=True)
 def leaf_candidates(dim, periodic, box_size, x, h, flag, leaf, li, offsets, nodes, node_start, node_count, bbox_min,
-                    bbox_max, symmetric):
-    """Candidate buffers of one leaf for the neighbour loops (see :func:`gather_leaf_candidates`).
+                    bbox_max, node_hmax, symmetric):
+    """Candidate buffers of one leaf for the neighbour loops (see :func:`gather_leaf_candidates`):
+    the candidates within the largest support of the leaf's flagged particles of the box of those
+    particles (``max(H, h_j)`` when ``symmetric``), so that a leaf with few flagged particles
+    gathers few.
 
-    The reach is the largest support of the leaf's flagged particles.  Returns
-    ``(m, centre, rel_x, rel_y, rel_z, index, wide)``; ``m = -1`` when no particle of the leaf is
-    flagged.  ``wide`` (periodic boxes only): the images about the leaf centre may not be the
-    nearest ones about each particle (:func:`images_about_centre_suffice`), so the loops take
-    them per particle (:func:`narrow_candidates` with ``wrap``).
+    Returns ``(m, centre, rel_x, rel_y, rel_z, index, wide)``; ``m = -1`` when no particle of the
+    leaf is flagged.  ``wide`` (periodic boxes only): the images about the leaf centre may not be
+    the nearest ones about each particle (:func:`images_about_centre_suffice`), so the loops take
+    them per particle (:func:`narrow_candidates` with ``wrap``); such a leaf gathers about its
+    whole box (centred on ``centre``, where the image nearest to the centre is nearest to the box).
     Callers in a ``prange`` pass ``np.int64(li)`` (the index is uint64 there: a second compiled copy).
     """
-    reach = 0.0
-    any_flag = False
-    for i in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
-        if flag[i]:
-            any_flag = True
-            if h[i] > reach:
-                reach = h[i]
     centre = np.zeros(3)
-    if not any_flag:
+    box_lo = np.zeros(3)
+    box_hi = np.zeros(3)
+    leaf_centre_box(dim, bbox_min, bbox_max, leaf, centre, box_lo, box_hi)
+    flagged_lo = np.zeros(3)
+    flagged_hi = np.zeros(3)
+    reach = flagged_box(dim, x, centre, h, flag, node_start[leaf], node_start[leaf] + node_count[leaf], flagged_lo,
+                        flagged_hi)
+    if reach < 0.0:
         return -1, centre, np.empty(0), np.empty(0), np.empty(0), np.empty(0, dtype=np.int64), False
+    wide = False
+    if periodic:
+        pair_reach = reach
+        if symmetric and images_about_centre_suffice(dim, box_size, bbox_min, bbox_max, leaf, reach):
+            for c in range(offsets[li], offsets[li + 1]):  # pairs reach max(H_i, H_j)
+                pair_reach = max(pair_reach, node_hmax[nodes[c]])
+        wide = not images_about_centre_suffice(dim, box_size, bbox_min, bbox_max, leaf, pair_reach)
+    if not wide:
+        box_lo, box_hi = flagged_lo, flagged_hi
     total = count_leaf_candidates(li, offsets, nodes, node_count)
     rel_x = np.empty(total)
     rel_y = np.empty(total)
     rel_z = np.empty(total)
     index = np.empty(total, dtype=np.int64)
-    m = gather_leaf_candidates(dim, periodic, box_size, x, h, leaf, li, offsets, nodes, node_start, node_count,
-                               bbox_min, bbox_max, reach, symmetric, centre, rel_x, rel_y, rel_z, index)
-    wide = False
-    if periodic:
-        pair_reach = reach
-        if symmetric and images_about_centre_suffice(dim, box_size, bbox_min, bbox_max, leaf, reach):
-            for k in range(m):  # pairs reach max(H_i, H_j)
-                pair_reach = max(pair_reach, h[index[k]])
-        wide = not images_about_centre_suffice(dim, box_size, bbox_min, bbox_max, leaf, pair_reach)
+    m = gather_leaf_candidates(dim, periodic, box_size, x, h, li, offsets, nodes, node_start, node_count, bbox_min,
+                               bbox_max, node_hmax, centre, box_lo, box_hi, reach, symmetric, rel_x, rel_y, rel_z,
+                               index)
     return m, centre, rel_x, rel_y, rel_z, index, wide
 
 

@@ -79,7 +79,8 @@ TREE_MARGIN = 0.5
 class NeighbourLists(NamedTuple):
     """The tree and interaction lists one loop pass runs over (:mod:`disph.tree`): the
     ``active`` mask, the leaves with their candidate nodes ``nodes[offsets[l]:offsets[l+1]]``,
-    and the nodes' particle ranges and bounding boxes."""
+    and the nodes' particle ranges, bounding boxes and largest supports (``node_hmax``, as
+    :func:`disph.tree.update_node_hmax` left it for the lists)."""
 
     active: np.ndarray
     leaves: np.ndarray
@@ -89,6 +90,7 @@ class NeighbourLists(NamedTuple):
     node_count: np.ndarray
     bbox_min: np.ndarray
     bbox_max: np.ndarray
+    node_hmax: np.ndarray
 
 
 class HydroArrays(NamedTuple):
@@ -142,7 +144,7 @@ class HydroConstants(NamedTuple):
 def neighbour_lists(tree, offsets, nodes, active) -> NeighbourLists:
     """The lists of one loop pass over ``active`` particles."""
     return NeighbourLists(active, tree.leaves, offsets, nodes, tree.node_start, tree.node_count,
-                          tree.node_bbox_min, tree.node_bbox_max)
+                          tree.node_bbox_min, tree.node_bbox_max, tree.node_hmax)
 
 
 def hydro_arrays(gas: ParticleSet, number_density: np.ndarray, grad_u: np.ndarray) -> HydroArrays:
@@ -223,15 +225,15 @@ def _column_tuple(typingctx, table, row, col, length):
 
 @nb.njit(inline="always", cache=True)
 def _leaf_candidates(dim, periodic, box_size, x, h, flag, leaf, li, offsets, nodes, node_start, node_count, bbox_min,
-                     bbox_max, symmetric):
+                     bbox_max, node_hmax, symmetric):
     """:func:`disph.neighbours.leaf_candidates` with ``periodic`` a run-time switch: each branch
     calls it with a constant, so both compiled versions are the ones a constant would give and
     one compiled pair loop serves periodic and open boxes."""
     if periodic:
         return leaf_candidates(dim, True, box_size, x, h, flag, leaf, li, offsets, nodes, node_start, node_count,
-                               bbox_min, bbox_max, symmetric)
+                               bbox_min, bbox_max, node_hmax, symmetric)
     return leaf_candidates(dim, False, box_size, x, h, flag, leaf, li, offsets, nodes, node_start, node_count,
-                           bbox_min, bbox_max, symmetric)
+                           bbox_min, bbox_max, node_hmax, symmetric)
 
 
 # Rows of the density pass's pair table (column t = neighbour t of particle i): r^2, dx (3), m_j,
@@ -315,7 +317,7 @@ def _make_density_loop(scheme_key, n_state, kid, dim, use_balsara):
             leaf = leaves[li]
             m, centre, rel_x, rel_y, rel_z, index, wide = _leaf_candidates(
                 dim, periodic, box_size, x, h, active, leaf, np.int64(li), offsets, nodes, node_start, node_count,
-                bbox_min, bbox_max, False)
+                bbox_min, bbox_max, lists.node_hmax, False)
             if m < 0:
                 continue
             group_size = 1 if wide else GROUP_SIZE  # wide: nearest images per particle
@@ -323,8 +325,8 @@ def _make_density_loop(scheme_key, n_state, kid, dim, use_balsara):
             within = np.empty(m, dtype=np.int64)
             group_x, group_y, group_z = np.empty(m), np.empty(m), np.empty(m)
             group_index = np.empty(m, dtype=np.int64)
-            pairs = np.zeros((_V + 3, m))
-            terms = np.zeros((_DENSITY_TERMS, m))
+            pairs = np.empty((_V + 3, m))  # rows written before they are read
+            terms = np.empty((_DENSITY_TERMS, m))
             for lo in range(node_start[leaf], node_start[leaf] + node_count[leaf], group_size):
                 hi = min(lo + group_size, node_start[leaf] + node_count[leaf])
                 box = group_box(dim, x, centre, h, active, lo, hi)
@@ -541,15 +543,15 @@ def _make_force_loop(scheme_key, n_state, kid, dim):
             leaf = leaves[li]
             m, centre, rel_x, rel_y, rel_z, index, wide = _leaf_candidates(
                 dim, periodic, box_size, x, h, active, leaf, np.int64(li), offsets, nodes, node_start, node_count,
-                bbox_min, bbox_max, True)
+                bbox_min, bbox_max, lists.node_hmax, True)
             if m < 0:
                 continue
             group_size = 1 if wide else GROUP_SIZE  # wide: nearest images per particle
             scratch = np.empty(m)
             keep = np.empty(m, dtype=np.int64)
             group_index = np.empty(m, dtype=np.int64)
-            table = np.zeros((_GSTATE + n_state, m))
-            terms = np.zeros((_FORCE_TERMS, m))
+            table = np.empty((_GSTATE + n_state, m))  # rows written before they are read
+            terms = np.empty((_FORCE_TERMS, m))
             for lo in range(node_start[leaf], node_start[leaf] + node_count[leaf], group_size):
                 hi = min(lo + group_size, node_start[leaf] + node_count[leaf])
                 mg = _force_group_table(dim, n_state, use_conductivity, x, h, active, centre, lo, hi, wide, box_size,
@@ -909,24 +911,33 @@ def _wake_candidates(leaves, offsets, nodes, node_start, node_count, active, tim
 
 
 @nb.njit(inline="always", cache=True)
-def _limit_leaf(li, dim, periodic, flag, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max, x, h,
-                box_size, time_bin, leaf_min_bin, limit, out):
+def _limit_leaf(li, dim, periodic, flag, need, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max,
+                node_hmax, x, h, box_size, time_bin, leaf_min_bin, limit, out):
+    """``out[i]`` for the flagged particles of leaf position ``li`` that a listed leaf can limit
+    (``need[i]``, scratch written for this leaf's particles only).  Only the listed leaves holding a
+    particle with bin + limit below the largest such bin are gathered: the others cannot lower
+    ``min(bin_i, limit + min_j bin_j)``, so the result is that of all candidates."""
     leaf = leaves[li]
-    # Skip leaves that no candidate leaf can limit (the common case).
-    reach = _NO_BIN
+    reach = _NO_BIN  # the smallest bin of any listed leaf
     for c in range(offsets[li], offsets[li + 1]):
         reach = min(reach, leaf_min_bin[nodes[c]])
-    needed = False
+    top = -1  # the largest bin that a listed leaf can limit
     for i in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
-        if flag[i] and time_bin[i] > reach + limit:
-            needed = True
-    if not needed:
-        return
+        need[i] = flag[i] and time_bin[i] > reach + limit
+        if need[i]:
+            top = max(top, time_bin[i])
+    if top < 0:
+        return  # no listed leaf can limit one of them (the common case)
+    useful = np.empty(offsets[li + 1] - offsets[li], dtype=np.int64)
+    count = 0
+    for c in range(offsets[li], offsets[li + 1]):
+        useful[count] = nodes[c]
+        count += 1 if leaf_min_bin[nodes[c]] + limit < top else 0
+    bounds = np.zeros(2, dtype=np.int64)
+    bounds[1] = count
     m, centre, rel_x, rel_y, rel_z, index, wide = leaf_candidates(
-        dim, periodic, box_size, x, h, flag, leaf, np.int64(li), offsets, nodes, node_start, node_count, bbox_min,
-        bbox_max, True)
-    if m < 0:
-        return
+        dim, periodic, box_size, x, h, need, leaf, np.int64(0), bounds, useful, node_start, node_count, bbox_min,
+        bbox_max, node_hmax, True)
     r2_buf = np.empty(m)
     h2_buf = np.empty(m)
     bin_buf = np.empty(m, dtype=np.int64)
@@ -934,7 +945,7 @@ def _limit_leaf(li, dim, periodic, flag, leaves, offsets, nodes, node_start, nod
         h2_buf[k] = h[index[k]] * h[index[k]]
         bin_buf[k] = time_bin[index[k]]
     for i in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
-        if not flag[i] or time_bin[i] <= reach + limit:
+        if not need[i]:
             continue
         best = time_bin[i]
         h2_i = h[i] * h[i]
@@ -951,20 +962,20 @@ def _limit_leaf(li, dim, periodic, flag, leaves, offsets, nodes, node_start, nod
 
 
 @nb.njit(cache=True, parallel=True)
-def _limited_bins_loop(dim, periodic, flag, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max,
-                       x, h, box_size, time_bin, leaf_min_bin, limit, out):
+def _limited_bins_loop(dim, periodic, flag, need, leaves, offsets, nodes, node_start, node_count, bbox_min,
+                       bbox_max, node_hmax, x, h, box_size, time_bin, leaf_min_bin, limit, out):
     for li in nb.prange(leaves.size):
-        _limit_leaf(li, dim, periodic, flag, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max, x,
-                    h, box_size, time_bin, leaf_min_bin, limit, out)
+        _limit_leaf(li, dim, periodic, flag, need, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max,
+                    node_hmax, x, h, box_size, time_bin, leaf_min_bin, limit, out)
 
 
 @nb.njit(cache=True)
-def _limited_bins_loop_serial(dim, periodic, flag, leaves, offsets, nodes, node_start, node_count, bbox_min,
-                              bbox_max, x, h, box_size, time_bin, leaf_min_bin, limit, out):
+def _limited_bins_loop_serial(dim, periodic, flag, need, leaves, offsets, nodes, node_start, node_count,
+                              bbox_min, bbox_max, node_hmax, x, h, box_size, time_bin, leaf_min_bin, limit, out):
     """:func:`_limited_bins_loop` on one thread, for a few flagged leaves."""
     for li in range(leaves.size):
-        _limit_leaf(li, dim, periodic, flag, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max, x,
-                    h, box_size, time_bin, leaf_min_bin, limit, out)
+        _limit_leaf(li, dim, periodic, flag, need, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max,
+                    node_hmax, x, h, box_size, time_bin, leaf_min_bin, limit, out)
 
 
 def _limited_bins(solver: HydroSolver, gas: ParticleSet, time_bin: np.ndarray, limit: int,
@@ -982,7 +993,8 @@ def _limited_bins(solver: HydroSolver, gas: ParticleSet, time_bin: np.ndarray, l
     leaf_min = _leaf_min_bins(tree.leaves, tree.node_start, tree.node_count, bins,
                               np.ones(bins.size, dtype=np.bool_), tree.node_start.size)
     loop = _limited_bins_loop_serial if np.count_nonzero(mask) < SERIAL_LIST_LEAVES else _limited_bins_loop
-    loop(cfg.dim, cfg.periodic, flags, tree.leaves, offsets, nodes, tree.node_start,
-                       tree.node_count, tree.node_bbox_min, tree.node_bbox_max, gas.positions, h,
-                       solver._box, bins, leaf_min, limit, out)
+    need = np.zeros(len(gas), dtype=np.bool_)
+    loop(cfg.dim, cfg.periodic, flags, need, tree.leaves, offsets, nodes, tree.node_start, tree.node_count,
+         tree.node_bbox_min, tree.node_bbox_max, tree.node_hmax, gas.positions, h, solver._box, bins, leaf_min, limit,
+         out)
     return out
