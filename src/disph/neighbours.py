@@ -459,10 +459,16 @@ def _leaf_density_h(tree: Octree, target: float) -> np.ndarray:
 
 
 def _leaf_index_of_particles(tree: Octree) -> np.ndarray:
-    leaf_of = np.empty(tree.num_particles, dtype=np.int64)
-    for li, node in enumerate(tree.leaves):
-        s = tree.node_start[node]
-        leaf_of[tree.order[s : s + tree.node_count[node]]] = li
+    """Position in ``tree.leaves`` of each particle's leaf."""
+    return _leaf_positions(tree.num_particles, tree.order, tree.leaves, tree.node_start, tree.node_count)
+
+
+@nb.njit(cache=True)
+def _leaf_positions(n, order, leaves, node_start, node_count):
+    leaf_of = np.empty(n, dtype=np.int64)
+    for li in range(leaves.size):
+        for k in range(node_start[leaves[li]], node_start[leaves[li]] + node_count[leaves[li]]):
+            leaf_of[order[k]] = li
     return leaf_of
 
 

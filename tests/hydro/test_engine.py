@@ -211,3 +211,25 @@ def test_engine_matches_reference_in_a_narrow_periodic_box(scheme):
                        ("div_v", gas.div_v), ("alpha_cond", gas.alpha_cond)]:
         # as test_engine_matches_reference: the same sums in another order
         assert np.abs(mine - ref[name]).max() <= 1e-11 * np.abs(ref[name]).max(), name
+
+
+@pytest.mark.parametrize("fraction", [0.01, 0.1])
+def test_few_active_particles_get_the_all_active_results_bitwise(fraction):
+    """A pass over a few active particles gathers about them, not about their whole leaves; on
+    unchanged inputs it must find the same pairs in the same order as the pass over everyone:
+    bitwise the same density, force and limited bins."""
+    rng = np.random.default_rng(41)
+    gas = random_gas(3000, 3, rng)
+    solver = HydroSolver(HydroConfig(scheme="disph", dim=3, periodic=True, box_size=1.0))
+    solver.compute(gas)
+    bins = rng.integers(0, 8, len(gas))
+    names = ("density", "pressure", "div_v", "curl_v", "balsara", "acceleration_hydro", "du_dt", "signal_velocity")
+    everyone = {name: getattr(gas, name).copy() for name in names}
+    limited_everyone = solver.limited_bins(gas, bins, 2)
+    active = rng.random(len(gas)) < fraction
+    solver.compute(gas, active)
+    for name in names:
+        assert np.array_equal(getattr(gas, name)[active], everyone[name][active]), name
+    limited = solver.limited_bins(gas, bins, 2, active)
+    assert np.array_equal(limited[active], limited_everyone[active])
+    assert np.array_equal(limited[~active], bins[~active])
