@@ -5,7 +5,11 @@ Two loops, both gathers over the leaf interaction lists of :mod:`disph.tree`,
 candidates are narrowed once more for each run of ``GROUP_SIZE`` particles
 (:func:`disph.neighbours.narrow_candidates`); the pair arithmetic runs over contiguous
 tables (vectorised) and the sums follow in neighbour order, so the results do not
-depend on the grouping, the thread count or the numba cache state:
+depend on the grouping, the thread count or the numba cache state.  Candidates are
+stored at their image nearest to the leaf centre; in a periodic box where a support plus
+half the leaf reaches half the box that need not be each particle's nearest image, and such
+leaves run in groups of one particle with the images taken about it
+(:func:`disph.neighbours.leaf_candidates`, ``wide``).
 
 1. **density** (j with r_ij < H_i): rho, number density n, their H derivatives,
    div v, |curl v|, |grad u|, and the scheme's extra sums; then the scheme's
@@ -44,6 +48,7 @@ from ..neighbours import (
     group_box,
     leaf_candidates,
     narrow_candidates,
+    nearest_image_distances,
     smoothing_length_from_tree,
     solve_smoothing_lengths,
 )
@@ -74,7 +79,8 @@ TREE_MARGIN = 0.5
 class NeighbourLists(NamedTuple):
     """The tree and interaction lists one loop pass runs over (:mod:`disph.tree`): the
     ``active`` mask, the leaves with their candidate nodes ``nodes[offsets[l]:offsets[l+1]]``,
-    and the nodes' particle ranges and bounding boxes."""
+    and the nodes' particle ranges, bounding boxes and largest supports (``node_hmax``, as
+    :func:`disph.tree.update_node_hmax` left it for the lists)."""
 
     active: np.ndarray
     leaves: np.ndarray
@@ -84,6 +90,7 @@ class NeighbourLists(NamedTuple):
     node_count: np.ndarray
     bbox_min: np.ndarray
     bbox_max: np.ndarray
+    node_hmax: np.ndarray
 
 
 class HydroArrays(NamedTuple):
@@ -137,7 +144,7 @@ class HydroConstants(NamedTuple):
 def neighbour_lists(tree, offsets, nodes, active) -> NeighbourLists:
     """The lists of one loop pass over ``active`` particles."""
     return NeighbourLists(active, tree.leaves, offsets, nodes, tree.node_start, tree.node_count,
-                          tree.node_bbox_min, tree.node_bbox_max)
+                          tree.node_bbox_min, tree.node_bbox_max, tree.node_hmax)
 
 
 def hydro_arrays(gas: ParticleSet, number_density: np.ndarray, grad_u: np.ndarray) -> HydroArrays:
@@ -218,15 +225,15 @@ def _column_tuple(typingctx, table, row, col, length):
 
 @nb.njit(inline="always", cache=True)
 def _leaf_candidates(dim, periodic, box_size, x, h, flag, leaf, li, offsets, nodes, node_start, node_count, bbox_min,
-                     bbox_max, symmetric):
+                     bbox_max, node_hmax, symmetric):
     """:func:`disph.neighbours.leaf_candidates` with ``periodic`` a run-time switch: each branch
     calls it with a constant, so both compiled versions are the ones a constant would give and
     one compiled pair loop serves periodic and open boxes."""
     if periodic:
         return leaf_candidates(dim, True, box_size, x, h, flag, leaf, li, offsets, nodes, node_start, node_count,
-                               bbox_min, bbox_max, symmetric)
+                               bbox_min, bbox_max, node_hmax, symmetric)
     return leaf_candidates(dim, False, box_size, x, h, flag, leaf, li, offsets, nodes, node_start, node_count,
-                           bbox_min, bbox_max, symmetric)
+                           bbox_min, bbox_max, node_hmax, symmetric)
 
 
 # Rows of the density pass's pair table (column t = neighbour t of particle i): r^2, dx (3), m_j,
@@ -308,24 +315,25 @@ def _make_density_loop(scheme_key, n_state, kid, dim, use_balsara):
                                                              constants.scheme, constants.alpha_cond_max)
         for li in nb.prange(leaves.size):
             leaf = leaves[li]
-            m, centre, rel_x, rel_y, rel_z, index = _leaf_candidates(
+            m, centre, rel_x, rel_y, rel_z, index, wide = _leaf_candidates(
                 dim, periodic, box_size, x, h, active, leaf, np.int64(li), offsets, nodes, node_start, node_count,
-                bbox_min, bbox_max, False)
+                bbox_min, bbox_max, lists.node_hmax, False)
             if m < 0:
                 continue
+            group_size = 1 if wide else GROUP_SIZE  # wide: nearest images per particle
             r2_buf = np.empty(m)
             within = np.empty(m, dtype=np.int64)
             group_x, group_y, group_z = np.empty(m), np.empty(m), np.empty(m)
             group_index = np.empty(m, dtype=np.int64)
-            pairs = np.zeros((_V + 3, m))
-            terms = np.zeros((_DENSITY_TERMS, m))
-            for lo in range(node_start[leaf], node_start[leaf] + node_count[leaf], GROUP_SIZE):
-                hi = min(lo + GROUP_SIZE, node_start[leaf] + node_count[leaf])
+            pairs = np.empty((_V + 3, m))  # rows written before they are read
+            terms = np.empty((_DENSITY_TERMS, m))
+            for lo in range(node_start[leaf], node_start[leaf] + node_count[leaf], group_size):
+                hi = min(lo + group_size, node_start[leaf] + node_count[leaf])
                 box = group_box(dim, x, centre, h, active, lo, hi)
                 if box[6] < 0.0:
                     continue  # no active particle in the group
-                mg = narrow_candidates(dim, box, h, False, rel_x, rel_y, rel_z, index, m, r2_buf, within, group_x,
-                                       group_y, group_z, group_index)
+                mg = narrow_candidates(dim, box, h, False, wide, box_size, rel_x, rel_y, rel_z, index, m, r2_buf,
+                                       within, group_x, group_y, group_z, group_index)
                 for i in range(lo, hi):
                     if not active[i]:
                         continue
@@ -407,15 +415,16 @@ _GC, _GRHO, _GALPHA, _GBALSARA, _GALPHA_COND, _GP, _GSTATE = 12, 13, 14, 15, 16,
 
 
 @nb.njit(inline="always", cache=True)
-def _force_group_table(dim, n_state, use_conductivity, x, h, flag, centre, lo, hi, rel_x, rel_y, rel_z, index, m,
-                       scratch, keep, group_index, mass, u, v, soundspeed, rho, alpha_visc, balsara, alpha_cond,
-                       pressure, state, table):
-    """The group ``lo:hi``'s candidates (symmetric reach) and their fields in ``table[:, :count]``
-    (rows above); returns count, -1 when no particle of the group is flagged."""
+def _force_group_table(dim, n_state, use_conductivity, x, h, flag, centre, lo, hi, wrap, box_size, rel_x, rel_y,
+                       rel_z, index, m, scratch, keep, group_index, mass, u, v, soundspeed, rho, alpha_visc, balsara,
+                       alpha_cond, pressure, state, table):
+    """The group ``lo:hi``'s candidates (symmetric reach; ``wrap``: see :func:`narrow_candidates`) and
+    their fields in ``table[:, :count]`` (rows above); returns count, -1 when no particle of the
+    group is flagged."""
     box = group_box(dim, x, centre, h, flag, lo, hi)
     if box[6] < 0.0:
         return -1
-    count = narrow_candidates(dim, box, h, True, rel_x, rel_y, rel_z, index, m, scratch, keep,
+    count = narrow_candidates(dim, box, h, True, wrap, box_size, rel_x, rel_y, rel_z, index, m, scratch, keep,
                               table[_GX], table[_GX + 1], table[_GX + 2], group_index)
     for s in range(count):
         j = group_index[s]
@@ -532,21 +541,22 @@ def _make_force_loop(scheme_key, n_state, kid, dim):
         beta, cond_prefactor, use_conductivity = constants.beta, constants.cond_prefactor, constants.conductivity
         for li in nb.prange(leaves.size):
             leaf = leaves[li]
-            m, centre, rel_x, rel_y, rel_z, index = _leaf_candidates(
+            m, centre, rel_x, rel_y, rel_z, index, wide = _leaf_candidates(
                 dim, periodic, box_size, x, h, active, leaf, np.int64(li), offsets, nodes, node_start, node_count,
-                bbox_min, bbox_max, True)
+                bbox_min, bbox_max, lists.node_hmax, True)
             if m < 0:
                 continue
+            group_size = 1 if wide else GROUP_SIZE  # wide: nearest images per particle
             scratch = np.empty(m)
             keep = np.empty(m, dtype=np.int64)
             group_index = np.empty(m, dtype=np.int64)
-            table = np.zeros((_GSTATE + n_state, m))
-            terms = np.zeros((_FORCE_TERMS, m))
-            for lo in range(node_start[leaf], node_start[leaf] + node_count[leaf], GROUP_SIZE):
-                hi = min(lo + GROUP_SIZE, node_start[leaf] + node_count[leaf])
-                mg = _force_group_table(dim, n_state, use_conductivity, x, h, active, centre, lo, hi, rel_x, rel_y,
-                                        rel_z, index, m, scratch, keep, group_index, mass, u, v, soundspeed, rho,
-                                        alpha_visc, balsara, alpha_cond, pressure, state, table)
+            table = np.empty((_GSTATE + n_state, m))  # rows written before they are read
+            terms = np.empty((_FORCE_TERMS, m))
+            for lo in range(node_start[leaf], node_start[leaf] + node_count[leaf], group_size):
+                hi = min(lo + group_size, node_start[leaf] + node_count[leaf])
+                mg = _force_group_table(dim, n_state, use_conductivity, x, h, active, centre, lo, hi, wide, box_size,
+                                        rel_x, rel_y, rel_z, index, m, scratch, keep, group_index, mass, u, v,
+                                        soundspeed, rho, alpha_visc, balsara, alpha_cond, pressure, state, table)
                 if mg < 0:
                     continue
                 for i in range(lo, hi):
@@ -901,24 +911,33 @@ def _wake_candidates(leaves, offsets, nodes, node_start, node_count, active, tim
 
 
 @nb.njit(inline="always", cache=True)
-def _limit_leaf(li, dim, periodic, flag, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max, x, h,
-                box_size, time_bin, leaf_min_bin, limit, out):
+def _limit_leaf(li, dim, periodic, flag, need, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max,
+                node_hmax, x, h, box_size, time_bin, leaf_min_bin, limit, out):
+    """``out[i]`` for the flagged particles of leaf position ``li`` that a listed leaf can limit
+    (``need[i]``, scratch written for this leaf's particles only).  Only the listed leaves holding a
+    particle with bin + limit below the largest such bin are gathered: the others cannot lower
+    ``min(bin_i, limit + min_j bin_j)``, so the result is that of all candidates."""
     leaf = leaves[li]
-    # Skip leaves that no candidate leaf can limit (the common case).
-    reach = _NO_BIN
+    reach = _NO_BIN  # the smallest bin of any listed leaf
     for c in range(offsets[li], offsets[li + 1]):
         reach = min(reach, leaf_min_bin[nodes[c]])
-    needed = False
+    top = -1  # the largest bin that a listed leaf can limit
     for i in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
-        if flag[i] and time_bin[i] > reach + limit:
-            needed = True
-    if not needed:
-        return
-    m, centre, rel_x, rel_y, rel_z, index = leaf_candidates(
-        dim, periodic, box_size, x, h, flag, leaf, np.int64(li), offsets, nodes, node_start, node_count, bbox_min,
-        bbox_max, True)
-    if m < 0:
-        return
+        need[i] = flag[i] and time_bin[i] > reach + limit
+        if need[i]:
+            top = max(top, time_bin[i])
+    if top < 0:
+        return  # no listed leaf can limit one of them (the common case)
+    useful = np.empty(offsets[li + 1] - offsets[li], dtype=np.int64)
+    count = 0
+    for c in range(offsets[li], offsets[li + 1]):
+        useful[count] = nodes[c]
+        count += 1 if leaf_min_bin[nodes[c]] + limit < top else 0
+    bounds = np.zeros(2, dtype=np.int64)
+    bounds[1] = count
+    m, centre, rel_x, rel_y, rel_z, index, wide = leaf_candidates(
+        dim, periodic, box_size, x, h, need, leaf, np.int64(0), bounds, useful, node_start, node_count, bbox_min,
+        bbox_max, node_hmax, True)
     r2_buf = np.empty(m)
     h2_buf = np.empty(m)
     bin_buf = np.empty(m, dtype=np.int64)
@@ -926,12 +945,16 @@ def _limit_leaf(li, dim, periodic, flag, leaves, offsets, nodes, node_start, nod
         h2_buf[k] = h[index[k]] * h[index[k]]
         bin_buf[k] = time_bin[index[k]]
     for i in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
-        if not flag[i] or time_bin[i] <= reach + limit:
+        if not need[i]:
             continue
         best = time_bin[i]
         h2_i = h[i] * h[i]
-        fill_distances(dim, x[i, 0] - centre[0], x[i, 1] - centre[1], x[i, 2] - centre[2], rel_x, rel_y, rel_z,
-                       m, r2_buf)
+        if wide:  # nearest images per pair (see leaf_candidates)
+            nearest_image_distances(dim, True, box_size, x[i, 0] - centre[0], x[i, 1] - centre[1],
+                                    x[i, 2] - centre[2], rel_x, rel_y, rel_z, m, r2_buf)
+        else:
+            fill_distances(dim, x[i, 0] - centre[0], x[i, 1] - centre[1], x[i, 2] - centre[2], rel_x, rel_y, rel_z,
+                           m, r2_buf)
         for k in range(m):  # branch-free minimum over the pairs r < max(H_i, H_j)
             candidate = bin_buf[k] if r2_buf[k] < max(h2_i, h2_buf[k]) else best
             best = min(best, candidate)
@@ -939,20 +962,20 @@ def _limit_leaf(li, dim, periodic, flag, leaves, offsets, nodes, node_start, nod
 
 
 @nb.njit(cache=True, parallel=True)
-def _limited_bins_loop(dim, periodic, flag, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max,
-                       x, h, box_size, time_bin, leaf_min_bin, limit, out):
+def _limited_bins_loop(dim, periodic, flag, need, leaves, offsets, nodes, node_start, node_count, bbox_min,
+                       bbox_max, node_hmax, x, h, box_size, time_bin, leaf_min_bin, limit, out):
     for li in nb.prange(leaves.size):
-        _limit_leaf(li, dim, periodic, flag, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max, x,
-                    h, box_size, time_bin, leaf_min_bin, limit, out)
+        _limit_leaf(li, dim, periodic, flag, need, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max,
+                    node_hmax, x, h, box_size, time_bin, leaf_min_bin, limit, out)
 
 
 @nb.njit(cache=True)
-def _limited_bins_loop_serial(dim, periodic, flag, leaves, offsets, nodes, node_start, node_count, bbox_min,
-                              bbox_max, x, h, box_size, time_bin, leaf_min_bin, limit, out):
+def _limited_bins_loop_serial(dim, periodic, flag, need, leaves, offsets, nodes, node_start, node_count,
+                              bbox_min, bbox_max, node_hmax, x, h, box_size, time_bin, leaf_min_bin, limit, out):
     """:func:`_limited_bins_loop` on one thread, for a few flagged leaves."""
     for li in range(leaves.size):
-        _limit_leaf(li, dim, periodic, flag, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max, x,
-                    h, box_size, time_bin, leaf_min_bin, limit, out)
+        _limit_leaf(li, dim, periodic, flag, need, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max,
+                    node_hmax, x, h, box_size, time_bin, leaf_min_bin, limit, out)
 
 
 def _limited_bins(solver: HydroSolver, gas: ParticleSet, time_bin: np.ndarray, limit: int,
@@ -970,7 +993,8 @@ def _limited_bins(solver: HydroSolver, gas: ParticleSet, time_bin: np.ndarray, l
     leaf_min = _leaf_min_bins(tree.leaves, tree.node_start, tree.node_count, bins,
                               np.ones(bins.size, dtype=np.bool_), tree.node_start.size)
     loop = _limited_bins_loop_serial if np.count_nonzero(mask) < SERIAL_LIST_LEAVES else _limited_bins_loop
-    loop(cfg.dim, cfg.periodic, flags, tree.leaves, offsets, nodes, tree.node_start,
-                       tree.node_count, tree.node_bbox_min, tree.node_bbox_max, gas.positions, h,
-                       solver._box, bins, leaf_min, limit, out)
+    need = np.zeros(len(gas), dtype=np.bool_)
+    loop(cfg.dim, cfg.periodic, flags, need, tree.leaves, offsets, nodes, tree.node_start, tree.node_count,
+         tree.node_bbox_min, tree.node_bbox_max, tree.node_hmax, gas.positions, h, solver._box, bins, leaf_min, limit,
+         out)
     return out
