@@ -42,7 +42,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 __all__ = ["McNallyParameters", "mcnally_profile", "kh_growth_rate", "KelvinHelmholtzMode"]
 
@@ -121,6 +120,8 @@ def _integrate(
             kappa_sq -= big_omega**2 * rho / (params.gamma * params.pressure)
         p, dp = state
         return np.array([dp, (2.0 * d_big_omega / big_omega + drho / rho) * dp + kappa_sq * p])
+
+    from scipy.integrate import solve_ivp  # here, not at import: every run imports this module (via the ICs)
 
     start = np.array([0.0, 1.0], dtype=complex) if symmetry == "odd" else np.array([1.0, 0.0], dtype=complex)
     sol = solve_ivp(rhs, (y_start, y_end), start, method="DOP853", rtol=1e-10, atol=1e-12)

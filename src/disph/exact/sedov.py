@@ -47,7 +47,6 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 __all__ = ["SedovSolution", "sedov_solution", "sedov_xi0", "sedov_shock_radius", "sedov_profile"]
 
@@ -110,6 +109,8 @@ def _solve(gamma: float, dim: int, n_points: int) -> SedovSolution:
         dlng = -(df + (dim - 1) * f / xi) / w
         dlnh = gamma * dlng + dim / w
         return np.array([xi * df, xi * dlng, xi * dlnh])
+
+    from scipy.integrate import solve_ivp  # here, not at import: every run imports this module (via disph.exact)
 
     y_shock = np.array([2.0 / (gamma + 1.0), np.log((gamma + 1.0) / (gamma - 1.0)), np.log(2.0 / (gamma + 1.0))])
     s_grid = np.linspace(0.0, np.log(_XI_INNER), n_points)
