@@ -17,6 +17,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numba
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,7 +46,9 @@ def _environment() -> dict:
     # run this checkout's package, whatever is installed
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "src"), *filter(None, [env.get("PYTHONPATH")])])
     env["DISPH"] = f"{sys.executable} -m disph.cli"
-    env.setdefault("NUMBA_NUM_THREADS", "1")
+    # the threads this test runs on (a worker's share under xdist): a run with more threads than
+    # the cores left to it spends CPU time waiting for them
+    env["NUMBA_NUM_THREADS"] = str(numba.get_num_threads())
     env["MPLBACKEND"] = "Agg"
     return env
 

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import h5py
+import numba
 import numpy as np
 import pytest
 
@@ -33,7 +34,7 @@ def _command(output: Path, params: Path, *extra: str) -> list[str]:
 def _env() -> dict:
     env = dict(os.environ)
     env["PYTHONPATH"] = SOURCE + os.pathsep + env.get("PYTHONPATH", "")
-    env.setdefault("NUMBA_NUM_THREADS", "1")
+    env["NUMBA_NUM_THREADS"] = str(numba.get_num_threads())  # the threads this test runs on (its worker's share)
     return env
 
 
