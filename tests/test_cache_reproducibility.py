@@ -7,14 +7,23 @@ initial density rho = 1/(2 pi r)) and accepts any neighbour count from 1 to 255,
 smoothing-length solver never runs: it is the costliest kernel to compile (35 s CPU of the
 fresh process's 96 s, measured) and adds nothing to what this test shows.  The supports
 still follow the density between evaluations (the predictor), and the probe counts 50-131
-neighbours (measured)."""
+neighbours (measured).
 
+A fresh compile and the cache differ where a jitted function allows reassociating fast-math
+(measured: with fastmath=True on the walk, this probe's two processes give different bits,
+while a gravity-only probe, tree, moments and walk on subsets of a 912-particle sphere for
+25 steps, gives the same bits in both; so the whole run stays).  A second test reads the
+source: no jitted function of the package is compiled with such a flag."""
+
+import ast
 import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src"
 
 PROBE = r"""
 import hashlib
@@ -40,12 +49,15 @@ for a in (sim.gas.positions, sim.gas.velocities, sim.gas.internal_energy, sim.ga
 print("STATE", sim.step_count, repr(sim.history[-1].total_energy), digest.hexdigest())
 """
 
+# The direct-summation reference (tests and exact analysis potentials, never the run loop) is
+# compiled with fastmath=True: its last bits may depend on the cache state.
+REASSOCIATING_ALLOWED = {"disph/gravity/direct.py"}
+
 
 @pytest.mark.slow
 def test_fresh_compile_and_cached_kernels_give_identical_results(tmp_path):
-    src = Path(__file__).resolve().parents[1] / "src"
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba_cache"), NUMBA_NUM_THREADS="1",
-               PYTHONPATH=os.pathsep.join([str(src), os.environ.get("PYTHONPATH", "")]))
+               PYTHONPATH=os.pathsep.join([str(SRC), os.environ.get("PYTHONPATH", "")]))
 
     def state():
         out = subprocess.run([sys.executable, "-c", PROBE], env=env, capture_output=True, text=True, check=True)
@@ -55,3 +67,35 @@ def test_fresh_compile_and_cached_kernels_give_identical_results(tmp_path):
     assert any((tmp_path / "numba_cache").rglob("*.nbc")), "the first process wrote no cache"
     cached = state()  # loads every kernel from it
     assert fresh == cached
+
+
+def _reassociating(value: ast.expr) -> bool:
+    """Whether a ``fastmath=`` argument allows reassociation (True, or a set naming reassoc/fast);
+    a name is looked up by the caller."""
+    if isinstance(value, ast.Constant):
+        return value.value is True
+    if isinstance(value, (ast.Set, ast.List, ast.Tuple)):
+        return any(isinstance(e, ast.Constant) and e.value in ("reassoc", "fast") for e in value.elts)
+    return True  # anything else (a call, an expression) is not checked: count it as reassociating
+
+
+def test_no_jitted_function_allows_reassociation():
+    checked = 0
+    for path in sorted((SRC / "disph").rglob("*.py")):
+        name = path.relative_to(SRC).as_posix()
+        tree = ast.parse(path.read_text(), filename=name)
+        constants = {t.id: node.value for node in ast.walk(tree) if isinstance(node, ast.Assign)
+                     for t in node.targets if isinstance(t, ast.Name)}
+        for node in ast.walk(tree):
+            if not isinstance(node, ast.Call):
+                continue
+            for keyword in node.keywords:
+                if keyword.arg != "fastmath":
+                    continue
+                value = keyword.value
+                if isinstance(value, ast.Name) and value.id in constants:
+                    value = constants[value.id]
+                checked += 1
+                if name not in REASSOCIATING_ALLOWED:
+                    assert not _reassociating(value), f"{name}:{node.lineno}: fastmath allows reassociation"
+    assert checked >= 8  # the walk's helpers and kernels (and the direct reference) were found
