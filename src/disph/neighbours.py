@@ -528,20 +528,13 @@ def leaf_centre_box(dim, bbox_min, bbox_max, leaf, centre, box_lo, box_hi):
 
 @nb.njit(inline="always", cache=True)
 def flagged_box(dim, x, centre, h, flag, first, last, box_lo, box_hi):
-    """The box of the flagged particles of ``first:last`` relative to ``centre`` into ``box_lo``,
-    ``box_hi`` (with the pair loops' rounded differences x_i - centre, as :func:`group_box`:
-    it holds every group's box); returns their largest ``h``, -1 if none is flagged."""
-    reach = -1.0
+    """:func:`group_box` of the flagged particles of ``first:last`` written into ``box_lo``,
+    ``box_hi`` (it holds every group's box); returns their largest ``h``, -1 if none is flagged."""
+    box = group_box(dim, x, centre, h, flag, first, last)
     for d in range(dim):
-        box_lo[d] = np.inf
-        box_hi[d] = -np.inf
-    for i in range(first, last):
-        if flag[i]:
-            reach = max(reach, h[i])
-            for d in range(dim):
-                box_lo[d] = min(box_lo[d], x[i, d] - centre[d])
-                box_hi[d] = max(box_hi[d], x[i, d] - centre[d])
-    return reach
+        box_lo[d] = box[d]
+        box_hi[d] = box[3 + d]
+    return box[6]
 
 
 @nb.njit(inline="always", cache=True)
