@@ -7,7 +7,9 @@ unchanged after only that other file was edited: stale code would run (e.g. afte
 editable install).  :func:`invalidate_stale_kernels` guards against that at import of the package:
 it compares a digest of every source file with the one recorded beside the cache and, when they
 differ, removes the package's cached kernels (they are compiled again on first use) and records the
-new digest.  Unchanged sources cost one read and hash of the files (a few milliseconds).
+new digest.  Unchanged sources cost one read and hash of the files (a few milliseconds).  A process
+that was started before an edit and compiles a new kernel after it still stores the code it
+imported; the next change of the sources clears that too.
 """
 
 from __future__ import annotations
