@@ -103,6 +103,7 @@ def invalidate_stale_kernels(package_dir: Path) -> int:
         fd, tmp = tempfile.mkstemp(dir=stamp.parent, prefix=stamp.name, suffix=".tmp")
         with os.fdopen(fd, "w") as handle:
             handle.write(digest)
+        os.chmod(tmp, 0o644)  # readable by every user of a shared install, like the cache files
         os.replace(tmp, stamp)  # atomic: concurrent imports see the old or the new digest
         return removed
     except OSError:
