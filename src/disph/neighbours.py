@@ -252,27 +252,20 @@ def _solve_leaf(
     leaf = leaves[li]
     first = node_start[leaf]
     last = first + node_count[leaf]
-    any_pending = False
-    for i in range(first, last):
-        any_pending |= pending[i]
-    if not any_pending:
-        return
+    centre, box_lo, box_hi = np.zeros(3), np.zeros(3), np.zeros(3)
+    leaf_centre_box(dim, bbox_min, bbox_max, leaf, centre, box_lo, box_hi)
+    pending_lo, pending_hi = np.zeros(3), np.zeros(3)
+    if flagged_box(dim, x, centre, smoothing_length, pending, first, last, pending_lo, pending_hi) < 0.0:
+        return  # no pending particle in the leaf
     total = count_leaf_candidates(li, offsets, nodes, node_count)
-    centre = np.zeros(3)
     rel_x, rel_y, rel_z = np.empty(total), np.empty(total), np.empty(total)
     index = np.empty(total, dtype=np.int64)
     rmax = search_radius[li]
     reach = rmax * (1.0 + 1e-10) + slack
-    if periodic:
-        for d in range(dim):
-            # images taken about the leaf centre are the nearest ones about each particle only
-            # while reach + the leaf's half extent stays below half the box: else no filters
-            if reach + 0.5 * (bbox_max[leaf, d] - bbox_min[leaf, d]) >= 0.5 * box_size[d]:
-                reach = np.inf
-    box_lo, box_hi = np.zeros(3), np.zeros(3)
-    leaf_centre_box(dim, bbox_min, bbox_max, leaf, centre, box_lo, box_hi)
+    if periodic and not images_about_centre_suffice(dim, box_size, bbox_min, bbox_max, leaf, reach):
+        reach = np.inf  # the images about the centre may not be the nearest ones: no filters
     if reach < np.inf:  # gather about the pending particles only (their groups' boxes lie inside)
-        flagged_box(dim, x, centre, smoothing_length, pending, first, last, box_lo, box_hi)
+        box_lo, box_hi = pending_lo, pending_hi
     m = gather_leaf_candidates(dim, periodic, box_size, x, smoothing_length, li, offsets, nodes, node_start,
                                node_count, bbox_min, bbox_max, np.empty(0), centre, box_lo, box_hi, reach, False,
                                rel_x, rel_y, rel_z, index)
