@@ -31,6 +31,7 @@ examples:
   disph santa-barbara                 # 2x16^3 SSPH and DISPH to z = 0, then the comparison
   disph santa-barbara --grid-size 32 --schemes ssph,disph,ssph+ac1 --output sb32
   disph santa-barbara --output sb32 --restart      # continue after a stop
+  disph santa-barbara --output sb32 --restart --z-end 0   # extend a run that ended at a higher z
   disph analyze sb32/ssph sb32/disph --output sb32/comparison
   disph demo --output demo            # SSPH vs DISPH: Sod tube and hydrostatic square, with figures
   disph run sod --scheme ssph --resolution 32 --output sod_ssph
@@ -188,7 +189,8 @@ def _add_santa_barbara_parser(sub) -> None:
     sb_run.add_argument("--softening-grid-size", type=int, metavar="N",
                         help="mixed resolution: softenings of the N^3 set (seed §3.1; N < grid size: high mass, "
                              "low spatial resolution; N > grid size: low mass, high spatial resolution)")
-    sb_run.add_argument("--z-end", type=float, help="final redshift (default 0)")
+    sb_run.add_argument("--z-end", type=float, help="final redshift (default 0); with --restart, a lower one "
+                        "extends the checkpoint's run (a finished one too)")
     sb_run.add_argument("--output", default="santa_barbara", help="output folder (one subfolder per scheme)")
     sb_run.add_argument("--params", help="TOML file with [santa_barbara] and [initial_conditions] tables (keys below)")
     sb_run.add_argument("--restart", action="store_true", help="continue each scheme from its checkpoint")
@@ -383,10 +385,11 @@ def _santa_barbara_configs(args):
 
 def _check_restart_options(args, configs) -> None:
     """With --restart a run continues with its checkpoint's parameters: an option given on the
-    command line that differs from them is refused (never silently ignored)."""
+    command line that differs from them is refused (never silently ignored).  The exception is
+    --z-end, which moves the end of the run (:func:`disph.cosmological_run.run_santa_barbara`)."""
     from .driver import CHECKPOINT_NAME, load_run_metadata
 
-    given = _santa_barbara_options(args)
+    given = {k: v for k, v in _santa_barbara_options(args).items() if k != "z_end"}
     for config in configs:
         if not given or not (Path(config.output) / CHECKPOINT_NAME).exists():
             continue  # nothing to compare (a missing checkpoint is reported by the restart itself)
@@ -418,7 +421,8 @@ def _cmd_santa_barbara(args) -> int:
                 print(f"   {describe_peak(config.peak_overdensity_z0, config.peak_height)}")
         try:
             runs.append(run_santa_barbara(config, progress=not args.quiet, restart=args.restart, comm=comm,
-                                          check_memory=args.check_memory))
+                                          check_memory=args.check_memory,
+                                          z_end=args.z_end if args.restart else None))
         except RunInterrupted as stop:
             if first:
                 print(f"disph santa-barbara: {config.label}: {stop}", file=sys.stderr)

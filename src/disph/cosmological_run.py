@@ -275,7 +275,8 @@ def restored_run(output, comm=None) -> tuple[Simulation, SantaBarbaraConfig]:
 
 
 def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart: bool = False,
-                      max_steps: int | None = None, comm=None, check_memory: bool = True) -> Path:
+                      max_steps: int | None = None, comm=None, check_memory: bool = True,
+                      z_end: float | None = None) -> Path:
     """Run (or continue, with ``restart``) one Santa Barbara simulation; returns its output folder.
 
     :func:`disph.driver.run` writes ``snapshot_NNNN.hdf5`` at the output redshifts,
@@ -285,9 +286,14 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
     ``comm``: the MPI communicator of a run over several ranks (every rank makes or reads the same
     ICs and keeps its share; :func:`disph.parallel.launch.distribute`), None for one process.
     ``check_memory``: see :func:`disph.driver.run`.
+    ``z_end``: with ``restart``, a new final redshift below the checkpoint's (the other parameters
+    stay the checkpoint's).  A finished run is extended, as if it had been started with this
+    ``z_end``: the synchronisation grid runs from ``z_start`` and the snapshots keep their numbers.
     """
     if restart:
         sim, config = restored_run(config.output, comm)
+        if z_end is not None and z_end != config.z_end:
+            config = extended_config(config, sim, z_end)
         plan = santa_barbara_plan(config)
         if _finished(sim, plan):
             if comm is None or comm.rank == 0:
@@ -301,6 +307,16 @@ def run_santa_barbara(config: SantaBarbaraConfig, progress: bool = True, restart
             sim = distribute(sim, comm)
         plan = santa_barbara_plan(config)
     return run(plan, sim, progress=progress, max_steps=max_steps, check_memory=check_memory)
+
+
+def extended_config(config: SantaBarbaraConfig, sim: Simulation, z_end: float) -> SantaBarbaraConfig:
+    """``config`` (a restored run's) with the final redshift ``z_end``, which must lie below the
+    redshift the checkpoint ``sim`` is at (a run cannot be shortened to an epoch it has passed)."""
+    z_now = max(0.0, float(cosmology.redshift_of_time(sim.time, SB_DEFAULTS.h)))
+    if not z_end < z_now - 1e-9 * max(1.0, z_now):
+        raise ValueError(f"--restart --z-end {z_end:g}: the checkpoint in {config.output} is at z = {z_now:.6g}; "
+                         "a new z_end must lie below it (start a new run in another --output for an earlier end)")
+    return dataclasses.replace(config, z_end=float(z_end))
 
 
 def _finished(sim: Simulation, plan: RunPlan) -> bool:
