@@ -220,6 +220,16 @@ def test_refresh_reports_a_degraded_tree():
     far[j] = tree.node_centre[leaf] + 2.5 * tree.node_half_size[leaf]  # 0.75 cell sides past the cell
     assert not refresh_octree(tree, far, margin=0.5)
     assert refresh_octree(tree, far, margin=1.0)
+    # a few stray leaves are kept up to ``stray_fraction`` of the particles (this leaf holds
+    # count / 2000 of them), never one past twice the margin, never a wrapped one
+    share = tree.node_count[leaf] / len(x)
+    assert refresh_octree(tree, far, margin=0.5, stray_fraction=1.01 * share)
+    assert not refresh_octree(tree, far, margin=0.5, stray_fraction=0.99 * share)
+    farther = x.copy()
+    farther[j] = tree.node_centre[leaf] + 3.5 * tree.node_half_size[leaf]  # 1.25 cell sides past: > 2 margins
+    assert not refresh_octree(tree, farther, margin=0.5, stray_fraction=0.5)
+    assert refresh_octree(tree, farther, margin=0.75, stray_fraction=1.01 * share)
+    assert not refresh_octree(tree, wrapped, margin=0.5, stray_fraction=0.5)
 
 
 def test_serial_lists_of_a_few_leaves_equal_the_parallel_ones():

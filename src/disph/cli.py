@@ -415,7 +415,10 @@ def _cmd_santa_barbara(args) -> int:
     runs = []
     for config in configs:
         source = f"ICs from {config.ics}" if config.ics else f"2 x {config.grid_size}^3 lattice, z = {config.z_start:g}"
-        if first:
+        if first and args.restart:  # the run's parameters are the checkpoint's, not the defaults
+            end = f" -> z = {args.z_end:g}" if args.z_end is not None else ""
+            print(f"== {config.label}: continuing {config.output} from its checkpoint{end}")
+        elif first:
             print(f"== {config.label}: {source} -> z = {config.z_end:g}")
             if not config.ics:
                 print(f"   {describe_peak(config.peak_overdensity_z0, config.peak_height)}")

@@ -231,6 +231,16 @@ def _solve_particle(i, mode, kernel_id, dim, periodic, box_size, x, smoothing_le
         pending[i] = False
 
 
+@nb.njit(inline="always", cache=True)
+def leaf_has_flagged(flag, leaf, node_start, node_count):
+    """True if a particle of ``leaf`` (arrays in tree order) has ``flag`` set: the loops' test before
+    they allocate a leaf's buffers, so a block step's few active leaves cost O(active) there."""
+    for k in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
+        if flag[k]:
+            return True
+    return False
+
+
 @nb.njit(cache=True, error_model="numpy")
 def _solve_leaf(
     li, mode, kernel_id, dim, periodic, box_size, x, smoothing_length, pending, leaves, node_start, node_count,
@@ -250,6 +260,8 @@ def _solve_leaf(
     Compiled on its own (not inlined into :func:`_solve_pass`): the parallel pass around it
     then compiles in a fraction of the time."""
     leaf = leaves[li]
+    if not leaf_has_flagged(pending, leaf, node_start, node_count):
+        return  # no pending particle in the leaf
     first = node_start[leaf]
     last = first + node_count[leaf]
     centre, box_lo, box_hi = np.zeros(3), np.zeros(3), np.zeros(3)
@@ -387,7 +399,7 @@ def _solve_in_tree_order(tree: Octree, x: np.ndarray, h: np.ndarray, pending: np
     volume_unit = VOLUME_UNIT_SPHERE[dim - 1]
     half_box = 0.5 * tree.box_size[:dim].min() if tree.periodic else np.inf
     # bound on the round-off of a coordinate difference: widens the candidate filters (see _solve_leaf)
-    slack = 1e-10 * max(float(np.abs(x[:, :dim]).max()), float(tree.box_size[:dim].max()))
+    slack = 1e-10 * max(float(x[:, :dim].max()), -float(x[:, :dim].min()), float(tree.box_size[:dim].max()))
     grow = np.ones(tree.leaves.size)
     # Count mode (theory.md §1.4: H from the count, whatever radius holds its candidates): a guess far
     # above the leaf's number-density H would scan (guess / H)^3 times the candidates needed, so the

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numba as nb
 import numpy as np
 
 GAS_FIELDS: dict[str, tuple[tuple[int, ...], type]] = {
@@ -71,6 +72,29 @@ DM_FIELDS: dict[str, tuple[tuple[int, ...], type]] = {
 }
 
 
+
+@nb.njit(cache=True, parallel=True)
+def _take_rows(values, permutation, out):
+    for k in nb.prange(permutation.size):
+        for c in range(values.shape[1]):
+            out[k, c] = values[permutation[k], c]
+
+
+def permuted_rows(array: np.ndarray, permutation: np.ndarray) -> np.ndarray:
+    """``array[permutation]`` (contiguous) for an in-range int64 ``permutation`` of its rows, gathered
+    in parallel as raw words: one compiled loop for every field's dtype and shape."""
+    array = np.ascontiguousarray(array)
+    n = array.shape[0] if array.ndim else 0
+    if n == 0 or array.size == 0 or array.dtype.hasobject or permutation.size != n:
+        return np.ascontiguousarray(array[permutation])
+    row_bytes = array.itemsize * (array.size // n)
+    word = np.uint64 if row_bytes % 8 == 0 else np.uint8
+    raw = array.reshape(n, -1).view(np.uint8).reshape(n, row_bytes).view(word)
+    out = np.empty_like(raw)
+    _take_rows(raw, permutation, out)
+    return out.view(np.uint8).reshape(n, -1).view(array.dtype).reshape(array.shape)
+
+
 @dataclass
 class ParticleSet:
     """Equal-length named arrays of one particle species."""
@@ -117,9 +141,15 @@ class ParticleSet:
             self.arrays[name] = np.zeros((len(self), *shape), dtype=dtype)
 
     def reorder(self, permutation: np.ndarray) -> None:
-        """Permute every field: new[k] = old[permutation[k]]."""
+        """Permute every field: new[k] = old[permutation[k]] (``permutation`` of 0..N-1)."""
+        permutation = np.ascontiguousarray(permutation, dtype=np.int64)
+        n = len(self)
+        if permutation.shape != (n,) or (n and (permutation.min() < 0 or permutation.max() >= n)):
+            raise ValueError(f"reorder needs a permutation of the {n} particles, got {permutation.shape[0]} "
+                             f"indices in [{permutation.min(initial=0)}, {permutation.max(initial=0)}]")
         for name in self.arrays:
-            self.arrays[name] = np.ascontiguousarray(self.arrays[name][permutation])
+            self.arrays[name] = permuted_rows(self.arrays[name], permutation)
+
 
     def copy(self) -> ParticleSet:
         return ParticleSet(schema=self.schema, arrays={k: v.copy() for k, v in self.arrays.items()})

@@ -283,40 +283,55 @@ def build_octree(
 
 
 @nb.njit(cache=True)
-def _leaves_inside_cells(dim, periodic, box_size, leaves, centre, half, bbox_min, bbox_max, margin, reach):
-    """True if every leaf box lies inside its cell widened by ``margin`` cell sides on each side and,
-    in a periodic box, spans less than half the box less ``reach`` (see :func:`refresh_octree`)."""
+def _particles_in_stray_leaves(dim, periodic, box_size, leaves, count, centre, half, bbox_min, bbox_max, margin,
+                               reach):
+    """The number of particles in leaves whose box leaves its cell widened by ``margin`` cell sides
+    on each side; -1 if a box leaves it widened by twice that or, in a periodic box, spans half the
+    box less ``reach`` (see :func:`refresh_octree`)."""
+    stray = 0
     for li in range(leaves.size):
         node = leaves[li]
         bound = (1.0 + 2.0 * margin) * half[node]
+        hard = (1.0 + 4.0 * margin) * half[node]
+        out = False
         for d in range(dim):
-            if bbox_min[node, d] < centre[node, d] - bound or bbox_max[node, d] > centre[node, d] + bound:
-                return False
+            if bbox_min[node, d] < centre[node, d] - hard or bbox_max[node, d] > centre[node, d] + hard:
+                return -1
             if periodic and 0.5 * (bbox_max[node, d] - bbox_min[node, d]) + reach >= 0.5 * box_size[d]:
-                return False
-    return True
+                return -1
+            if bbox_min[node, d] < centre[node, d] - bound or bbox_max[node, d] > centre[node, d] + bound:
+                out = True
+        if out:
+            stray += count[node]
+    return stray
 
 
-def refresh_octree(tree: Octree, positions: np.ndarray, margin: float, reach: float = 0.0) -> bool:
+def refresh_octree(tree: Octree, positions: np.ndarray, margin: float, reach: float = 0.0,
+                   stray_fraction: float = 0.0) -> bool:
     """Recompute the bounding boxes of ``tree`` at ``positions`` in place (the particles keep their
     nodes); return False, leaving the boxes unusable, when the tree has degraded and must be rebuilt.
 
     The refreshed tree is a valid tree for every search here however far particles moved: each
     node's box holds its particles' current positions, only looser than a new tree's.  It counts as
-    degraded when a leaf box leaves its cell widened by ``margin`` cell sides on each side (the
-    candidate sets grow with the boxes), or, in a periodic box, when half a leaf box plus ``reach``
-    (the largest support that pairs may have) reaches half the box: a particle that wrapped around
-    the box stretches its leaf across it, and the loops' nearest-image separations relative to the
-    leaf centre need |x_i - centre| + r_ij < L/2.
+    degraded when the leaves whose box leaves its cell widened by ``margin`` cell sides on each side
+    hold more than ``stray_fraction`` of the particles, or when any leaf box leaves its cell widened
+    by ``2 margin`` (the candidate sets grow with the boxes; a few stray leaves cost their
+    neighbours a few candidates, a new tree costs a pass over every particle), or, in a periodic
+    box, when half a leaf box plus ``reach`` (the largest support that pairs may have) reaches half
+    the box: a particle that wrapped around the box stretches its leaf across it, and the loops'
+    nearest-image separations relative to the leaf centre need |x_i - centre| + r_ij < L/2.
     """
     positions = np.ascontiguousarray(positions, dtype=np.float64)
     if positions.shape != (tree.num_particles, 3):
         raise ValueError(f"positions must have shape ({tree.num_particles}, 3), got {positions.shape}")
-    _leaf_bboxes_serial(positions, tree.order, tree.dim, tree.leaves, tree.node_start, tree.node_count,
-                        tree.node_bbox_min, tree.node_bbox_max)
-    if not _leaves_inside_cells(tree.dim, tree.periodic, tree.box_size, tree.leaves, tree.node_centre,
-                                tree.node_half_size, tree.node_bbox_min, tree.node_bbox_max, float(margin),
-                                float(reach)):
+    # memory-bound: one thread up to ~10^5 particles (a parallel region costs more there)
+    boxes = _leaf_bboxes if tree.num_particles > PARALLEL_REFRESH_PARTICLES else _leaf_bboxes_serial
+    boxes(positions, tree.order, tree.dim, tree.leaves, tree.node_start, tree.node_count, tree.node_bbox_min,
+          tree.node_bbox_max)
+    stray = _particles_in_stray_leaves(tree.dim, tree.periodic, tree.box_size, tree.leaves, tree.node_count,
+                                       tree.node_centre, tree.node_half_size, tree.node_bbox_min,
+                                       tree.node_bbox_max, float(margin), float(reach))
+    if stray < 0 or stray > stray_fraction * tree.num_particles:
         return False
     _merge_up_bboxes(tree.dim, tree.node_first_child, tree.node_num_children, tree.node_bbox_min, tree.node_bbox_max)
     return True
@@ -324,6 +339,10 @@ def refresh_octree(tree: Octree, positions: np.ndarray, margin: float, reach: fl
 
 _STRUCTURE_FIELDS = ("node_start", "node_count", "node_first_child", "node_num_children", "node_level", "node_centre",
                      "node_half_size", "leaves")
+
+
+PARALLEL_REFRESH_PARTICLES = 100_000
+"""From this many particles :func:`refresh_octree` finds the leaf boxes on every thread."""
 
 
 def octree_structure(tree: Octree) -> dict[str, np.ndarray]:

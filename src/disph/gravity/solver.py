@@ -181,10 +181,6 @@ class TreeGravity:
         species = self._species(gas, dm)
         if not species:
             return
-        arrays = [_species_arrays(name, s) for name, s in species]
-        positions = np.concatenate([a[0] for a in arrays])
-        masses = np.concatenate([a[1] for a in arrays])
-        softening = np.concatenate([a[2] for a in arrays])
         offsets = np.cumsum([0] + [len(s) for _, s in species])
         targets = []
         for (name, s), offset in zip(species, offsets[:-1]):
@@ -196,8 +192,12 @@ class TreeGravity:
                 local = np.flatnonzero(active) if active.dtype == np.bool_ else active.astype(np.int64)
             targets.append(local + offset)
         targets = np.concatenate(targets)
-        if targets.size == 0:
+        if targets.size == 0:  # a block step without gravity targets: touch nothing (O(N) below)
             return
+        arrays = [_species_arrays(name, s) for name, s in species]
+        positions = np.concatenate([a[0] for a in arrays])
+        masses = np.concatenate([a[1] for a in arrays])
+        softening = np.concatenate([a[2] for a in arrays])
         tree, moments = self._kept.update(positions, masses, softening, self._ids(species), targets.size)
         acc, pot = tree_accelerations(tree, moments, positions, masses, softening, active=targets, theta=self.theta,
                                       G=self.G, quadrupole=self.quadrupole, group_size=self.group_size)

@@ -47,6 +47,7 @@ from ..neighbours import (
     fill_distances,
     group_box,
     leaf_candidates,
+    leaf_has_flagged,
     narrow_candidates,
     nearest_image_distances,
     smoothing_length_from_tree,
@@ -74,6 +75,10 @@ _LOOP_CACHE: dict = {}
 TREE_MARGIN = 0.5
 """How far (in cell sides, on each side) a leaf box of a kept tree may grow past its cell before
 :meth:`HydroSolver.compute` builds a new tree (see :func:`disph.tree.refresh_octree`; BENCHMARKS.md)."""
+
+TREE_STRAY_FRACTION = 1e-3
+"""... unless the leaves past that hold at most this fraction of the particles (and none is past
+twice the margin): a cluster's core moves a few leaves out of their cells every few block steps."""
 
 
 class NeighbourLists(NamedTuple):
@@ -315,6 +320,8 @@ def _make_density_loop(scheme_key, n_state, kid, dim, use_balsara):
                                                              constants.scheme, constants.alpha_cond_max)
         for li in nb.prange(leaves.size):
             leaf = leaves[li]
+            if not leaf_has_flagged(active, leaf, node_start, node_count):
+                continue  # before any buffer is allocated
             m, centre, rel_x, rel_y, rel_z, index, wide = _leaf_candidates(
                 dim, periodic, box_size, x, h, active, leaf, np.int64(li), offsets, nodes, node_start, node_count,
                 bbox_min, bbox_max, lists.node_hmax, False)
@@ -541,6 +548,8 @@ def _make_force_loop(scheme_key, n_state, kid, dim):
         beta, cond_prefactor, use_conductivity = constants.beta, constants.cond_prefactor, constants.conductivity
         for li in nb.prange(leaves.size):
             leaf = leaves[li]
+            if not leaf_has_flagged(active, leaf, node_start, node_count):
+                continue  # before any buffer is allocated
             m, centre, rel_x, rel_y, rel_z, index, wide = _leaf_candidates(
                 dim, periodic, box_size, x, h, active, leaf, np.int64(li), offsets, nodes, node_start, node_count,
                 bbox_min, bbox_max, lists.node_hmax, True)
@@ -746,14 +755,16 @@ class HydroSolver:
     def _run_density(self, tree, offsets, nodes, gas, active):
         self._density_loop(neighbour_lists(tree, offsets, nodes, active), self._arrays(gas), self._constants)
 
-    def _converged(self, gas) -> np.ndarray:
+    def _converged(self, gas, index: np.ndarray) -> np.ndarray:
+        """Whether the particles ``index`` have their neighbour target (a bool per index)."""
         settings = self.config.neighbours
         if settings.mode == "count":
-            count = gas.neighbour_count
+            count = gas.neighbour_count[index]
             return (count >= settings.target - settings.tolerance) & (count <= settings.target + settings.tolerance)
         from ..kernels import VOLUME_UNIT_SPHERE
 
-        nsph = VOLUME_UNIT_SPHERE[self.config.dim - 1] * gas.smoothing_length ** self.config.dim * self._number_density
+        nsph = (VOLUME_UNIT_SPHERE[self.config.dim - 1] * gas.smoothing_length[index] ** self.config.dim
+                * self._number_density[index])
         return np.abs(nsph - settings.target) <= settings.tolerance
 
     def limited_bins(self, gas: ParticleSet, time_bin: np.ndarray, limit: int,
@@ -808,7 +819,7 @@ class HydroSolver:
         if self.keep_tree and active is not None and tree is not None and self._tree_owner is gas \
                 and tree.num_particles == len(gas) and not active.all():
             reach = float(gas.smoothing_length.max()) if cfg.periodic else 0.0
-            if refresh_octree(tree, gas.positions, TREE_MARGIN, reach):
+            if refresh_octree(tree, gas.positions, TREE_MARGIN, reach, TREE_STRAY_FRACTION):
                 return tree, np.ascontiguousarray(active, dtype=np.bool_)
         tree = build_octree(gas.positions, cfg.dim, cfg.periodic, self._box[: cfg.dim], cfg.leaf_size)
         gas.reorder(tree.order)
@@ -837,8 +848,12 @@ class HydroSolver:
                                gas.density_time, gas.density_reference, gas.smoothing_length_reference,
                                gas.force_state_reference, gas.internal_energy_reference, gas.internal_energy,
                                gas.density, h, gas.force_state, gas.pressure, gas.density_scheme, gas.soundspeed)
-        unset = active & ~(h > 0)
-        if unset.any():
+        # index arrays, not masks, below: a block step's few active particles cost O(active) here
+        index = np.flatnonzero(active)
+        unset_index = index[~(h[index] > 0)]
+        if unset_index.size:
+            unset = np.zeros(len(gas), dtype=np.bool_)
+            unset[unset_index] = True
             # No previous support: start from the number density of each particle's leaf;
             # the solver finds the rest (usually in one pass).
             smoothing_length_from_tree(tree, cfg.neighbours.target, h, unset)
@@ -847,8 +862,10 @@ class HydroSolver:
         self._run_density(tree, offsets, nodes, gas, active)
         # theory.md §1.4–1.5: only particles whose support misses the neighbour target go
         # through the solver; the density loop above already counted their neighbours.
-        unconverged = active & ~self._converged(gas)
-        if unconverged.any():
+        unconverged_index = index[~self._converged(gas, index)]
+        if unconverged_index.size:
+            unconverged = np.zeros(len(gas), dtype=np.bool_)
+            unconverged[unconverged_index] = True
             searched = leaf_hmax(tree.order, tree.leaves, tree.node_start, tree.node_count, h)
             solve_smoothing_lengths(tree, gas.positions, h, cfg.neighbours, unconverged)
             grown = leaf_hmax(tree.order, tree.leaves, tree.node_start, tree.node_count, h) > searched
@@ -858,14 +875,14 @@ class HydroSolver:
         self._force_loop(neighbour_lists(tree, offsets, nodes, active), self._arrays(gas), self._constants)
         self._last_lists = (tree, offsets, nodes, active)
         if time is not None:
-            gas.density_time[active] = time
-            gas.density_reference[active] = gas.density[active]
-            gas.smoothing_length_reference[active] = h[active]
-            gas.force_state_reference[active] = gas.force_state[active]
-            gas.internal_energy_reference[active] = gas.internal_energy[active]
-        bad = active & ~(np.isfinite(gas.du_dt) & np.isfinite(gas.acceleration_hydro).all(axis=1))
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
+            gas.density_time[index] = time
+            gas.density_reference[index] = gas.density[index]
+            gas.smoothing_length_reference[index] = h[index]
+            gas.force_state_reference[index] = gas.force_state[index]
+            gas.internal_energy_reference[index] = gas.internal_energy[index]
+        bad = index[~(np.isfinite(gas.du_dt[index]) & np.isfinite(gas.acceleration_hydro[index]).all(axis=1))]
+        if bad.size:
+            i = int(bad[0])
             raise FloatingPointError(
                 f"non-finite hydro force on gas particle {i} (id {gas.ids[i]}): "
                 f"h={h[i]:g}, rho={gas.density[i]:g}, u={gas.internal_energy[i]:g}"

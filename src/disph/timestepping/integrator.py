@@ -101,9 +101,9 @@ def start_step(particles: ParticleSet, time: float, dt: np.ndarray, active: np.n
     start_steps(particles, index, time, np.broadcast_to(dt, (len(particles),))[index], acceleration)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, parallel=True)
 def _drift(dt, time_new, x, v, v_half, a_start, time_start, time_step, box, has_u, u, u_start, du_dt_start):
-    for i in range(x.shape[0]):
+    for i in nb.prange(x.shape[0]):
         tau = time_new - time_start[i]
         for c in range(3):
             xc = x[i, c] + v_half[i, c] * dt  # B2
@@ -176,9 +176,9 @@ def gravity_kick(particles: ParticleSet, active: np.ndarray, dt_grav: np.ndarray
     gravity_kicks(particles, index, np.broadcast_to(dt_grav, (len(particles),))[index])
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, parallel=True)
 def _shift_by_gravity_offset(sign, t_begin, tick, time, v, a_grav, ti_begin_grav, grav_bin):
-    for i in range(v.shape[0]):
+    for i in nb.prange(v.shape[0]):
         t_grav = t_begin + ti_begin_grav[i] * tick
         dt_grav = (np.int64(1) << np.int64(grav_bin[i])) * tick
         lag = time - t_grav - 0.5 * dt_grav
