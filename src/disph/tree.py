@@ -548,29 +548,64 @@ def interaction_lists(tree: Octree, search_radius: np.ndarray, symmetric: bool, 
     return offsets, nodes
 
 
+PARALLEL_LEAF_PASS = 8192
+"""From this many leaves the per-leaf passes (:func:`leaf_hmax`, :func:`leaves_with`) run on every
+thread; below it they are memory-bound passes that one thread finishes before the others start."""
+
+
+@nb.njit(inline="always", cache=True)
+def _leaf_max(order, node, start, count, values):
+    hm = 0.0
+    for k in range(start[node], start[node] + count[node]):
+        v = values[order[k]]
+        if v > hm:
+            hm = v
+    return hm
+
+
+@nb.njit(inline="always", cache=True)
+def _leaf_any(order, node, start, count, flag):
+    for k in range(start[node], start[node] + count[node]):
+        if flag[order[k]]:
+            return True
+    return False
+
+
 @nb.njit(cache=True)
-def leaf_hmax(order, leaves, start, count, smoothing_length):
+def _leaf_hmax_serial(order, leaves, start, count, smoothing_length, out):
+    for li in range(leaves.size):
+        out[li] = _leaf_max(order, leaves[li], start, count, smoothing_length)
+
+
+@nb.njit(cache=True, parallel=True)
+def _leaf_hmax_parallel(order, leaves, start, count, smoothing_length, out):
+    for li in nb.prange(leaves.size):
+        out[li] = _leaf_max(order, leaves[li], start, count, smoothing_length)
+
+
+@nb.njit(cache=True)
+def _leaves_with_serial(order, leaves, start, count, flag, out):
+    for li in range(leaves.size):
+        out[li] = _leaf_any(order, leaves[li], start, count, flag)
+
+
+@nb.njit(cache=True, parallel=True)
+def _leaves_with_parallel(order, leaves, start, count, flag, out):
+    for li in nb.prange(leaves.size):
+        out[li] = _leaf_any(order, leaves[li], start, count, flag)
+
+
+def leaf_hmax(order, leaves, start, count, smoothing_length) -> np.ndarray:
     """Largest smoothing length in each leaf (indexed like ``tree.leaves``)."""
     out = np.empty(leaves.size)
-    for li in range(leaves.size):  # memory-bound: serial beats thread start-up
-        node = leaves[li]
-        hm = 0.0
-        for k in range(start[node], start[node] + count[node]):
-            h = smoothing_length[order[k]]
-            if h > hm:
-                hm = h
-        out[li] = hm
+    passes = _leaf_hmax_parallel if leaves.size >= PARALLEL_LEAF_PASS else _leaf_hmax_serial
+    passes(order, leaves, start, count, smoothing_length, out)
     return out
 
 
-@nb.njit(cache=True)
-def leaves_with(order, leaves, start, count, flag):
+def leaves_with(order, leaves, start, count, flag) -> np.ndarray:
     """True for each leaf holding at least one particle with ``flag`` set."""
-    out = np.zeros(leaves.size, dtype=np.bool_)
-    for li in range(leaves.size):
-        node = leaves[li]
-        for k in range(start[node], start[node] + count[node]):
-            if flag[order[k]]:
-                out[li] = True
-                break
+    out = np.empty(leaves.size, dtype=np.bool_)
+    passes = _leaves_with_parallel if leaves.size >= PARALLEL_LEAF_PASS else _leaves_with_serial
+    passes(order, leaves, start, count, flag, out)
     return out

@@ -748,7 +748,7 @@ class HydroSolver:
     def _lists(self, tree, h, active):
         """Symmetric interaction lists for the leaves holding active particles."""
         update_node_hmax(tree, h)
-        search = leaf_hmax(tree.order, tree.leaves, tree.node_start, tree.node_count, h)
+        search = tree.node_hmax[tree.leaves]  # each leaf's largest H, just set
         mask = leaves_with(tree.order, tree.leaves, tree.node_start, tree.node_count, active)
         return interaction_lists(tree, search, symmetric=True, leaf_mask=mask)
 
@@ -866,7 +866,7 @@ class HydroSolver:
         if unconverged_index.size:
             unconverged = np.zeros(len(gas), dtype=np.bool_)
             unconverged[unconverged_index] = True
-            searched = leaf_hmax(tree.order, tree.leaves, tree.node_start, tree.node_count, h)
+            searched = tree.node_hmax[tree.leaves]  # the lists' leaf supports (set by _lists)
             solve_smoothing_lengths(tree, gas.positions, h, cfg.neighbours, unconverged)
             grown = leaf_hmax(tree.order, tree.leaves, tree.node_start, tree.node_count, h) > searched
             if grown.any():  # lists built for smaller supports miss pairs: rebuild
@@ -902,6 +902,19 @@ def _leaf_min_bins(leaves, node_start, node_count, time_bin, mask, num_nodes):
         for k in range(node_start[node], node_start[node] + node_count[node]):
             if mask[k]:
                 best = min(best, time_bin[k])
+        out[node] = best
+    return out
+
+
+@nb.njit(cache=True, parallel=True)
+def _leaf_min_bins_parallel(leaves, node_start, node_count, time_bin, num_nodes):
+    """:func:`_leaf_min_bins` of every particle, on every thread."""
+    out = np.full(num_nodes, _NO_BIN, dtype=np.int64)
+    for li in nb.prange(leaves.size):
+        node = leaves[li]
+        best = _NO_BIN
+        for k in range(node_start[node], node_start[node] + node_count[node]):
+            best = min(best, time_bin[k])
         out[node] = best
     return out
 
@@ -1007,8 +1020,7 @@ def _limited_bins(solver: HydroSolver, gas: ParticleSet, time_bin: np.ndarray, l
         offsets, nodes = interaction_lists(tree, search, symmetric=True, leaf_mask=mask)
     bins = np.ascontiguousarray(time_bin, dtype=np.int64)
     out = bins.copy()
-    leaf_min = _leaf_min_bins(tree.leaves, tree.node_start, tree.node_count, bins,
-                              np.ones(bins.size, dtype=np.bool_), tree.node_start.size)
+    leaf_min = _leaf_min_bins_parallel(tree.leaves, tree.node_start, tree.node_count, bins, tree.node_start.size)
     loop = _limited_bins_loop_serial if np.count_nonzero(mask) < SERIAL_LIST_LEAVES else _limited_bins_loop
     need = np.zeros(len(gas), dtype=np.bool_)
     loop(cfg.dim, cfg.periodic, flags, need, tree.leaves, offsets, nodes, tree.node_start, tree.node_count,
