@@ -284,3 +284,26 @@ def test_narrowed_group_candidates_keep_every_pair_in_order(symmetric):
     order = {j: k for k, j in enumerate(index)}
     assert [order[j] for j in kept] == sorted(order[j] for j in kept)
     assert count < m // 2  # and it narrows: most of the leaf's candidates are out of the group's reach
+
+
+def test_per_leaf_passes_on_every_thread_equal_the_serial_ones():
+    """From PARALLEL_LEAF_PASS leaves the per-leaf maxima and flags run in parallel: the same values
+    as the serial pass, and both those of a brute-force pass over each leaf's particles."""
+    from disph import tree as tree_module
+
+    rng = np.random.default_rng(14)
+    x = rng.random((40_000, 3))
+    h = rng.uniform(0.01, 0.05, len(x))
+    flag = rng.random(len(x)) < 0.01
+    tree = build_octree(x, 3, False, leaf_size=4)
+    assert tree.leaves.size >= tree_module.PARALLEL_LEAF_PASS  # the parallel variants are the ones called
+    args = (tree.order, tree.leaves, tree.node_start, tree.node_count)
+    members = [tree.order[tree.node_start[leaf]:tree.node_start[leaf] + tree.node_count[leaf]] for leaf in tree.leaves]
+    expected_h = np.array([h[m].max() for m in members])
+    expected_flag = np.array([flag[m].any() for m in members])
+    serial_h, serial_flag = np.empty(tree.leaves.size), np.empty(tree.leaves.size, dtype=bool)
+    tree_module._leaf_hmax_serial(*args, h, serial_h)
+    tree_module._leaves_with_serial(*args, flag, serial_flag)
+    assert np.array_equal(tree_module.leaf_hmax(*args, h), expected_h) and np.array_equal(serial_h, expected_h)
+    assert np.array_equal(tree_module.leaves_with(*args, flag), expected_flag)
+    assert np.array_equal(serial_flag, expected_flag) and 0 < expected_flag.sum() < tree.leaves.size

@@ -233,3 +233,27 @@ def test_few_active_particles_get_the_all_active_results_bitwise(fraction):
     limited = solver.limited_bins(gas, bins, 2, active)
     assert np.array_equal(limited[active], limited_everyone[active])
     assert np.array_equal(limited[~active], bins[~active])
+
+
+def test_reorder_permutes_every_field_and_refuses_a_non_permutation():
+    """ParticleSet.reorder gathers each field's rows as raw words in parallel: the result is numpy's
+    ``field[permutation]`` for every dtype and row shape; indices that are not a permutation of the
+    particles are refused with the counts named (never a read past the arrays)."""
+    from disph.particles import ParticleSet
+
+    rng = np.random.default_rng(5)
+    n = 1000
+    arrays = {"positions": rng.random((n, 3)), "masses": rng.random(n), "ids": rng.integers(0, 10**9, n),
+              "flag": rng.random(n) < 0.5,
+              "small": rng.integers(0, 100, (n, 3)).astype(np.int8), "single": rng.random((n, 2)).astype(np.float32)}
+    particles = ParticleSet(schema={k: (v.shape[1:], v.dtype) for k, v in arrays.items()},
+                            arrays={k: v.copy() for k, v in arrays.items()})
+    permutation = rng.permutation(n)
+    particles.reorder(permutation)
+    for name, values in arrays.items():
+        got = particles.arrays[name]
+        assert got.dtype == values.dtype and got.flags.c_contiguous and np.array_equal(got, values[permutation])
+    with pytest.raises(ValueError, match="permutation of the 1000 particles, got 999 indices"):
+        particles.reorder(permutation[:-1])
+    with pytest.raises(ValueError, match=r"got 1000 indices in \[0, 1000\]"):
+        particles.reorder(np.where(permutation == 0, n, permutation))
