@@ -72,7 +72,6 @@ DM_FIELDS: dict[str, tuple[tuple[int, ...], type]] = {
 }
 
 
-
 @nb.njit(cache=True, parallel=True)
 def _take_rows(values, permutation, out):
     for k in nb.prange(permutation.size):
@@ -149,7 +148,6 @@ class ParticleSet:
                              f"indices in [{permutation.min(initial=0)}, {permutation.max(initial=0)}]")
         for name in self.arrays:
             self.arrays[name] = permuted_rows(self.arrays[name], permutation)
-
 
     def copy(self) -> ParticleSet:
         return ParticleSet(schema=self.schema, arrays={k: v.copy() for k, v in self.arrays.items()})

@@ -77,8 +77,9 @@ TREE_MARGIN = 0.5
 :meth:`HydroSolver.compute` builds a new tree (see :func:`disph.tree.refresh_octree`; BENCHMARKS.md)."""
 
 TREE_STRAY_FRACTION = 1e-3
-"""... unless the leaves past that hold at most this fraction of the particles (and none is past
-twice the margin): a cluster's core moves a few leaves out of their cells every few block steps."""
+"""The kept tree is refreshed, not rebuilt, while the leaves past ``TREE_MARGIN`` hold at most this
+fraction of the particles and none is past twice the margin: in a cluster's core a few leaves
+leave their cells every few block steps, and a new tree costs a pass over every particle."""
 
 
 class NeighbourLists(NamedTuple):
