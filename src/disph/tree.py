@@ -595,17 +595,18 @@ def _leaves_with_parallel(order, leaves, start, count, flag, out):
         out[li] = _leaf_any(order, leaves[li], start, count, flag)
 
 
+def _per_leaf(serial, parallel, order, leaves, start, count, values, dtype) -> np.ndarray:
+    out = np.empty(leaves.size, dtype=dtype)
+    (parallel if leaves.size >= PARALLEL_LEAF_PASS else serial)(order, leaves, start, count, values, out)
+    return out
+
+
 def leaf_hmax(order, leaves, start, count, smoothing_length) -> np.ndarray:
     """Largest smoothing length in each leaf (indexed like ``tree.leaves``)."""
-    out = np.empty(leaves.size)
-    passes = _leaf_hmax_parallel if leaves.size >= PARALLEL_LEAF_PASS else _leaf_hmax_serial
-    passes(order, leaves, start, count, smoothing_length, out)
-    return out
+    return _per_leaf(_leaf_hmax_serial, _leaf_hmax_parallel, order, leaves, start, count, smoothing_length,
+                     np.float64)
 
 
 def leaves_with(order, leaves, start, count, flag) -> np.ndarray:
     """True for each leaf holding at least one particle with ``flag`` set."""
-    out = np.empty(leaves.size, dtype=np.bool_)
-    passes = _leaves_with_parallel if leaves.size >= PARALLEL_LEAF_PASS else _leaves_with_serial
-    passes(order, leaves, start, count, flag, out)
-    return out
+    return _per_leaf(_leaves_with_serial, _leaves_with_parallel, order, leaves, start, count, flag, np.bool_)

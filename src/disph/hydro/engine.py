@@ -783,9 +783,10 @@ class HydroSolver:
         """Inactive particles that may neighbour an active particle of the last :meth:`compute`
         more than ``limit`` bins below their own (a superset of those the limiter must wake)."""
         tree, offsets, nodes, active = self._last_lists
-        return _wake_candidates(tree.leaves, offsets, nodes, tree.node_start, tree.node_count, active,
-                                np.ascontiguousarray(time_bin, dtype=np.int64), int(limit),
-                                tree.node_start.size)
+        bins = np.ascontiguousarray(time_bin, dtype=np.int64)
+        active_min = _leaf_min_bins(tree.leaves, tree.node_start, tree.node_count, bins, active, tree.node_start.size)
+        return _wake_candidates(tree.leaves, offsets, nodes, tree.node_start, tree.node_count, active, active_min,
+                                bins, int(limit), tree.node_start.size)
 
     def restore_lists(self, gas: ParticleSet) -> None:
         """Rebuild the tree and interaction lists of a :meth:`compute` over every particle at the
@@ -893,11 +894,11 @@ class HydroSolver:
 _NO_BIN = 1 << 30
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, parallel=True)
 def _leaf_min_bins(leaves, node_start, node_count, time_bin, mask, num_nodes):
     """Smallest time bin of the masked particles in each leaf, indexed by node (_NO_BIN if none)."""
     out = np.full(num_nodes, _NO_BIN, dtype=np.int64)
-    for li in range(leaves.size):
+    for li in nb.prange(leaves.size):
         node = leaves[li]
         best = _NO_BIN
         for k in range(node_start[node], node_start[node] + node_count[node]):
@@ -907,23 +908,10 @@ def _leaf_min_bins(leaves, node_start, node_count, time_bin, mask, num_nodes):
     return out
 
 
-@nb.njit(cache=True, parallel=True)
-def _leaf_min_bins_parallel(leaves, node_start, node_count, time_bin, num_nodes):
-    """:func:`_leaf_min_bins` of every particle, on every thread."""
-    out = np.full(num_nodes, _NO_BIN, dtype=np.int64)
-    for li in nb.prange(leaves.size):
-        node = leaves[li]
-        best = _NO_BIN
-        for k in range(node_start[node], node_start[node] + node_count[node]):
-            best = min(best, time_bin[k])
-        out[node] = best
-    return out
-
-
 @nb.njit(cache=True)
-def _wake_candidates(leaves, offsets, nodes, node_start, node_count, active, time_bin, limit, num_nodes):
-    # smallest active bin that can reach each leaf, through the active leaves' interaction lists
-    active_min = _leaf_min_bins(leaves, node_start, node_count, time_bin, active, num_nodes)
+def _wake_candidates(leaves, offsets, nodes, node_start, node_count, active, active_min, time_bin, limit, num_nodes):
+    # smallest active bin that can reach each leaf (active_min: per leaf node), through the active
+    # leaves' interaction lists
     reach_min = np.full(num_nodes, _NO_BIN, dtype=np.int64)
     for li in range(leaves.size):
         best = active_min[leaves[li]]
@@ -1021,7 +1009,8 @@ def _limited_bins(solver: HydroSolver, gas: ParticleSet, time_bin: np.ndarray, l
         offsets, nodes = interaction_lists(tree, search, symmetric=True, leaf_mask=mask)
     bins = np.ascontiguousarray(time_bin, dtype=np.int64)
     out = bins.copy()
-    leaf_min = _leaf_min_bins_parallel(tree.leaves, tree.node_start, tree.node_count, bins, tree.node_start.size)
+    leaf_min = _leaf_min_bins(tree.leaves, tree.node_start, tree.node_count, bins, np.ones(bins.size, dtype=np.bool_),
+                              tree.node_start.size)
     loop = _limited_bins_loop_serial if np.count_nonzero(mask) < SERIAL_LIST_LEAVES else _limited_bins_loop
     need = np.zeros(len(gas), dtype=np.bool_)
     loop(cfg.dim, cfg.periodic, flags, need, tree.leaves, offsets, nodes, tree.node_start, tree.node_count,
