@@ -98,4 +98,4 @@ def test_no_jitted_function_allows_reassociation():
                 checked += 1
                 if name not in REASSOCIATING_ALLOWED:
                     assert not _reassociating(value), f"{name}:{node.lineno}: fastmath allows reassociation"
-    assert checked >= 8  # the walk's helpers and kernels (and the direct reference) were found
+    assert checked >= 7  # the walk's two term helpers and four kernels, and the direct reference, were found

@@ -98,8 +98,11 @@ def test_potential_energy_matches_direct_summation():
 
 
 def test_tiny_theta_opens_everything_and_equals_direct_summation():
-    # With theta -> 0 no cell is accepted: the walk is the direct sum, in another order, and the
-    # self term is removed exactly; unequal softenings and coincident particles included.
+    # With theta -> 0 no cell is accepted: the walk is the direct sum, in another order, with the
+    # pair terms in single precision (theory.md §6.2, Precision); unequal softenings and coincident
+    # particles included.  A float32 term is good to a few units of 6e-8 and a block of 64 of them
+    # adds at most a few dozen more, so every component lies within 4e-6 of the largest
+    # acceleration (measured 4e-7); the potential has no cancellation: 1e-6 relative (measured 1e-7).
     rng = np.random.default_rng(5)
     n = 3000
     x = rng.normal(size=(n, 3))
@@ -110,8 +113,8 @@ def test_tiny_theta_opens_everything_and_equals_direct_summation():
     tree, moments = build_gravity_tree(x, m, eps)
     for grouped in (True, False):
         acc, pot = tree_accelerations(tree, moments, x, m, eps, theta=1e-8, G=3.0, grouped=grouped)
-        np.testing.assert_allclose(acc, acc_d, rtol=1e-9, atol=1e-11 * np.abs(acc_d).max())
-        np.testing.assert_allclose(pot, pot_d, rtol=1e-11)
+        np.testing.assert_allclose(acc, acc_d, rtol=1e-6, atol=4e-6 * np.abs(acc_d).max())
+        np.testing.assert_allclose(pot, pot_d, rtol=1e-6)
 
 
 def test_symmetrised_softening_gives_equal_and_opposite_pair_forces():
@@ -121,22 +124,25 @@ def test_symmetrised_softening_gives_equal_and_opposite_pair_forces():
     eps = np.array([0.001, 0.3])
     tree, moments = build_gravity_tree(x, m, eps)
     acc, _ = tree_accelerations(tree, moments, x, m, eps)
-    np.testing.assert_allclose(m[0] * acc[0], -m[1] * acc[1], rtol=1e-14)
+    # One float32 pair term each (a few units of 6e-8; measured 6e-8): 5e-7.
+    np.testing.assert_allclose(m[0] * acc[0], -m[1] * acc[1], rtol=5e-7)
     r = x[0] - x[1]
-    np.testing.assert_allclose(acc[0], -m[1] * r / (r @ r + eps[0] ** 2 + eps[1] ** 2) ** 1.5, rtol=1e-12)
-    # Many particles, every pair summed exactly: the total momentum change vanishes to rounding.
+    np.testing.assert_allclose(acc[0], -m[1] * r / (r @ r + eps[0] ** 2 + eps[1] ** 2) ** 1.5, rtol=5e-7)
+    # Many particles, every pair summed exactly: the total momentum change vanishes to the rounding
+    # of the float32 terms, which cancels as a random sum (measured 8e-10 of the gross sum).
     rng = np.random.default_rng(8)
     x = rng.normal(size=(500, 3))
     m = rng.uniform(1.0, 3.0, 500)
     eps = rng.choice([0.01, 0.3], 500)
     tree, moments = build_gravity_tree(x, m, eps)
     acc, _ = tree_accelerations(tree, moments, x, m, eps, theta=1e-8)
-    assert np.abs((m[:, None] * acc).sum(0)).max() < 1e-12 * (m[:, None] * np.abs(acc)).sum()
+    assert np.abs((m[:, None] * acc).sum(0)).max() < 1e-8 * (m[:, None] * np.abs(acc)).sum()
 
 
 def test_huge_coordinates_take_the_exact_square_root_path_and_scale():
-    # Positions and softenings x 2^60 put r^2 outside float32's range, so the walk must use the
-    # exact 1/sqrt everywhere; gravity scales as a(lambda x) = a(x) / lambda^2, phi / lambda.
+    # Positions and softenings x 2^60 put r^2 far outside float32's range; the walk's pair terms are
+    # in units of a power of two near the tree's size, so gravity scales as a(lambda x) = a(x) / lambda^2,
+    # phi / lambda, here bit for bit (lambda is a power of two: every moment and term scales exactly).
     rng = np.random.default_rng(12)
     n = 5000
     x = rng.normal(size=(n, 3))
@@ -147,9 +153,25 @@ def test_huge_coordinates_take_the_exact_square_root_path_and_scale():
     scale = 2.0**60  # exact in binary: the same tree and the same interaction lists
     tree, moments = build_gravity_tree(scale * x, m, scale * eps)
     acc_big, pot_big = tree_accelerations(tree, moments, scale * x, m, scale * eps)
-    # Only the pair 1/sqrt differs (estimate + Newton step vs exact: < 1e-13 relative).
-    np.testing.assert_allclose(acc_big * scale**2, acc, rtol=1e-9, atol=1e-11 * np.abs(acc).max())
-    np.testing.assert_allclose(pot_big * scale, pot, rtol=1e-11)
+    np.testing.assert_array_equal(acc_big * scale**2, acc)
+    np.testing.assert_array_equal(pot_big * scale, pot)
+
+
+def test_a_softening_too_small_for_single_precision_terms_is_refused():
+    # 1/R^3 at R = sqrt(2) eps would leave float32's range below eps / size = 1e-12: a clear error
+    # naming the softening and the tree's size, not infinities.
+    rng = np.random.default_rng(13)
+    x = rng.normal(size=(200, 3))
+    m = np.ones(200)
+    eps = np.full(200, 0.01)
+    eps[17] = 1e-13
+    tree, moments = build_gravity_tree(x, m, eps)
+    with pytest.raises(ValueError, match=r"smallest softening 1e-13 .* tree's size"):
+        tree_accelerations(tree, moments, x, m, eps)
+    eps[17] = 1e-10  # above the limit: finite
+    tree, moments = build_gravity_tree(x, m, eps)
+    acc, pot = tree_accelerations(tree, moments, x, m, eps)
+    assert np.all(np.isfinite(acc)) and np.all(np.isfinite(pot))
 
 
 def test_coincident_particles_inside_a_big_set(plummer_set, force_errors):

@@ -16,7 +16,15 @@ from ._checks import (
     check_softening,
 )
 from .moments import GravityMoments, compute_moments_unchecked
-from .walk import chunk_schedule, group_nodes, pack_nodes, scatter_rows, sorted_particle_arrays, walk_groups
+from .walk import (
+    chunk_schedule,
+    group_nodes,
+    pack_nodes,
+    scatter_rows,
+    single_precision_units,
+    sorted_particle_arrays,
+    walk_groups,
+)
 
 DEFAULT_LEAF_SIZE = 8
 DEFAULT_GROUP_SIZE = 256
@@ -69,13 +77,19 @@ def _check_tree(tree: Octree, n: int) -> None:
         raise ValueError(f"the tree holds {tree.num_particles} particles but {n} positions were given")
 
 
-def _fast_inverse_sqrt_safe(tree: Octree, softening: np.ndarray) -> bool:
-    """Whether every pair's r^2 + eps_i^2 + eps_j^2 lies well inside float32's normal range, so the
-    walk may seed 1/sqrt with the single-precision estimate."""
-    eps = float(softening.min()), float(softening.max())
-    r2_min = 2.0 * eps[0] ** 2
-    r2_max = 3.0 * (2.0 * float(tree.node_half_size[0])) ** 2 + 2.0 * eps[1] ** 2
-    return r2_min > 1e-30 and r2_max < 1e30
+# The walk's float32 pair terms hold 1/R^3 for R down to sqrt(2) eps_min in units of the tree's size
+# L (walk.single_precision_units); eps_min / L >= 1e-12 keeps them below 1e36, inside float32's range.
+_SMALLEST_SOFTENING = 1e-12
+
+
+def _single_precision_units(tree: Octree, moments: GravityMoments, softening: np.ndarray) -> tuple[float, float]:
+    length, mass = single_precision_units(2.0 * float(tree.node_half_size[0]), float(moments.mass[0]))
+    eps_min = float(softening.min())
+    if eps_min < _SMALLEST_SOFTENING * length:
+        raise ValueError(f"tree gravity: the smallest softening {eps_min:.6g} is below {_SMALLEST_SOFTENING:g} of "
+                         f"the tree's size {length:.6g}; the walk's single-precision pair terms need "
+                         "softening / size >= 1e-12 (theory.md §6.2, Precision)")
+    return length, mass
 
 
 def _groups(tree: Octree, sorted_targets: np.ndarray, grouped: bool, group_size: int) -> np.ndarray:
@@ -166,9 +180,10 @@ def tree_accelerations(
     list_sizes = np.empty((offsets.size - 1, 2), dtype=np.int64)
     chunk_bounds, chunk_order = chunk_schedule(offsets.size - 1, nb.get_num_threads())
     nodes = pack_nodes(tree, moments, theta, theta_softening, com_offset)
-    fast = _fast_inverse_sqrt_safe(tree, softening)
+    length_unit, mass_unit = _single_precision_units(tree, moments, softening)
     walk_groups(xs, ys, zs, ms, e2s, sorted_targets, offsets, tree.node_first_child, tree.node_num_children,
-                tree.node_start, tree.node_count, nodes, bool(quadrupole), fast, _SMALL_CELL, chunk_bounds,
+                tree.node_start, tree.node_count, nodes, bool(quadrupole), length_unit, mass_unit, _SMALL_CELL,
+                chunk_bounds,
                 chunk_order, acc_sorted, pot_sorted, list_sizes)
     with np.errstate(over="ignore", invalid="ignore"):  # overflow is reported below, per particle
         acc_sorted *= G

@@ -14,6 +14,8 @@ from the caller's order.  Units: any consistent set, G is applied by the caller'
 
 from __future__ import annotations
 
+import math
+
 import numba as nb
 import numpy as np
 
@@ -121,13 +123,9 @@ def group_nodes(first_child, num_children, count, group_size):
     return out[:n]
 
 
-@nb.njit(inline="always", fastmath={"nnan", "ninf", "nsz", "arcp", "afn", "contract"}, error_model="numpy")
-def _fast_inverse_sqrt(r2):
-    """1/sqrt(r2) from the single-precision hardware estimate refined by one float64 Newton step:
-    relative error < 1e-13, far below the tree's truncation error.  Needs r2 inside float32's
-    normal range, which the caller checks."""
-    y = np.float64(np.float32(1.0) / np.sqrt(np.float32(r2)))
-    return y * (1.5 - 0.5 * r2 * y * y)
+_HALF = np.float32(0.5)
+_THREE = np.float32(3.0)
+_FIVE_HALVES = np.float32(2.5)
 
 
 @nb.njit(inline="always", fastmath={"nnan", "ninf", "nsz", "arcp", "afn", "contract"}, error_model="numpy")
@@ -153,72 +151,107 @@ def _quadrupole_term(dx, dy, dz, rinv, m, txx, txy, txz, tyy, tyz, tzz, tau):
     uy = txy * dx + tyy * dy + tyz * dz
     uz = txz * dx + tyz * dy + tzz * dz
     x = (dx * ux + dy * uy + dz * uz) * rinv2
-    phi = -(m * rinv + (0.5 * x - tau * (1.0 / 3.0)) * rinv3)
-    radial = (tau - 2.5 * x) * rinv5 - m * rinv3
+    # float32 constants (exact), so that float32 terms stay float32; float64 terms promote them
+    phi = -(m * rinv + (_HALF * x - tau / _THREE) * rinv3)
+    radial = (tau - _FIVE_HALVES * x) * rinv5 - m * rinv3
     return radial * dx + rinv5 * ux, radial * dy + rinv5 * uy, radial * dz + rinv5 * uz, phi
 
+
+# The pair terms are evaluated in single precision (theory.md §6.2, "Precision"): positions relative
+# to the group's centre and all quantities in units of powers of two (exact), so that float32's
+# range holds them; a term is ~1e-7 relative, four orders below the tree's truncation error.  The
+# sums are float32 over blocks of _BLOCK list entries, added into float64 accumulators, so the
+# rounding of a whole list stays ~_BLOCK float32 ulps however long the list.
+_BLOCK = 64
+_ONE = np.float32(1.0)
 
 # Fast-math flags without "reassoc": a reassociating compiler may sum in a different order
 # in a fresh compile and in code loaded from the numba cache (measured: the walk's results then
 # differ at round-off between the two).  Instead the loops run over the group's TARGETS for one
 # list entry at a time: every target adds its terms in list order (a fixed order, whatever the
 # vector width), and the targets are independent lanes, which vectorises without reassociation.
+# "afn" lets 1/sqrt in float32 be the hardware estimate refined by a Newton step.
 _FASTMATH = {"nnan", "ninf", "nsz", "arcp", "afn", "contract"}
 
 
 @nb.njit(cache=True, fastmath=_FASTMATH, error_model="numpy")
-def _add_particles(nt, tx, ty, tz, te2, ax, ay, az, ap, n, px, py, pz, pm, pe2, fast):
-    """Add the particle terms of list entries 0..n-1 to the accumulators of targets 0..nt-1."""
-    for j in range(n):
-        sx = px[j]
-        sy = py[j]
-        sz = pz[j]
-        sm = pm[j]
-        se2 = pe2[j]
+def _add_particles(nt, tx, ty, tz, te2, acc, block, n, px, py, pz, pm, pe2):
+    """Add the particle terms of list entries 0..n-1 (float32) to the float64 accumulators
+    ``acc[0:4, :nt]`` of targets 0..nt-1, through the float32 block sums ``block``."""
+    ax = block[0]
+    ay = block[1]
+    az = block[2]
+    ap = block[3]
+    for b0 in range(0, n, _BLOCK):
         for t in range(nt):
-            dx = tx[t] - sx
-            dy = ty[t] - sy
-            dz = tz[t] - sz
-            r2 = dx * dx + dy * dy + dz * dz + (te2[t] + se2)
-            # The compiler makes one loop per branch (``fast`` is loop-invariant); this loop is bound
-            # by the square root and division, so the estimate pays.
-            rinv = _fast_inverse_sqrt(r2) if fast else 1.0 / np.sqrt(r2)
-            fx, fy, fz, phi = _particle_term(dx, dy, dz, rinv, sm)
-            ax[t] += fx
-            ay[t] += fy
-            az[t] += fz
-            ap[t] += phi
+            ax[t] = 0.0
+            ay[t] = 0.0
+            az[t] = 0.0
+            ap[t] = 0.0
+        for j in range(b0, min(b0 + _BLOCK, n)):
+            sx = px[j]
+            sy = py[j]
+            sz = pz[j]
+            sm = pm[j]
+            se2 = pe2[j]
+            for t in range(nt):
+                dx = tx[t] - sx
+                dy = ty[t] - sy
+                dz = tz[t] - sz
+                rinv = _ONE / np.sqrt(dx * dx + dy * dy + dz * dz + (te2[t] + se2))
+                fx, fy, fz, phi = _particle_term(dx, dy, dz, rinv, sm)
+                ax[t] += fx
+                ay[t] += fy
+                az[t] += fz
+                ap[t] += phi
+        _flush_block(nt, block, acc)
+
+
+@nb.njit(inline="always")
+def _flush_block(nt, block, acc):
+    for c in range(4):
+        for t in range(nt):
+            acc[c, t] += np.float64(block[c, t])
 
 
 @nb.njit(cache=True, fastmath=_FASTMATH, error_model="numpy")
-def _add_cells_quadrupole(nt, tx, ty, tz, te2, ax, ay, az, ap, n, clist):
-    """Add the quadrupole terms of accepted cells 0..n-1 (rows of :func:`_interaction_lists`'
-    ``clist``) to the accumulators of targets 0..nt-1."""
-    # Exact 1/sqrt here: this loop is bound by its multiply-adds, and the hardware square root and
-    # division run beside them (the estimate + Newton step would only add multiply-adds).
-    for j in range(n):
-        sx = clist[0, j]
-        sy = clist[1, j]
-        sz = clist[2, j]
-        sm = clist[3, j]
-        se2 = clist[4, j]
-        txx = clist[5, j]
-        txy = clist[6, j]
-        txz = clist[7, j]
-        tyy = clist[8, j]
-        tyz = clist[9, j]
-        tzz = clist[10, j]
-        tau = clist[11, j]
+def _add_cells_quadrupole(nt, tx, ty, tz, te2, acc, block, n, clist):
+    """Add the quadrupole terms of accepted cells 0..n-1 (rows of the float32 cell list) to the
+    accumulators of targets 0..nt-1, as :func:`_add_particles`."""
+    ax = block[0]
+    ay = block[1]
+    az = block[2]
+    ap = block[3]
+    for b0 in range(0, n, _BLOCK):
         for t in range(nt):
-            dx = tx[t] - sx
-            dy = ty[t] - sy
-            dz = tz[t] - sz
-            rinv = 1.0 / np.sqrt(dx * dx + dy * dy + dz * dz + (te2[t] + se2))
-            fx, fy, fz, phi = _quadrupole_term(dx, dy, dz, rinv, sm, txx, txy, txz, tyy, tyz, tzz, tau)
-            ax[t] += fx
-            ay[t] += fy
-            az[t] += fz
-            ap[t] += phi
+            ax[t] = 0.0
+            ay[t] = 0.0
+            az[t] = 0.0
+            ap[t] = 0.0
+        for j in range(b0, min(b0 + _BLOCK, n)):
+            sx = clist[0, j]
+            sy = clist[1, j]
+            sz = clist[2, j]
+            sm = clist[3, j]
+            se2 = clist[4, j]
+            txx = clist[5, j]
+            txy = clist[6, j]
+            txz = clist[7, j]
+            tyy = clist[8, j]
+            tyz = clist[9, j]
+            tzz = clist[10, j]
+            tau = clist[11, j]
+            for t in range(nt):
+                dx = tx[t] - sx
+                dy = ty[t] - sy
+                dz = tz[t] - sz
+                rinv = _ONE / np.sqrt(dx * dx + dy * dy + dz * dz + (te2[t] + se2))
+                fx, fy, fz, phi = _quadrupole_term(dx, dy, dz, rinv, sm, txx, txy, txz, tyy, tyz, tzz, tau)
+                ax[t] += fx
+                ay[t] += fy
+                az[t] += fz
+                ap[t] += phi
+        _flush_block(nt, block, acc)
 
 
 # Groups with fewer active targets than this (e.g. the few active particles of a block step)
@@ -229,19 +262,19 @@ _LANE_MIN = 12
 
 @nb.njit(inline="always", error_model="numpy")
 def _sum_row(w, n):
-    """Sum of w[:n] as four interleaved partial sums combined in a fixed order."""
+    """Sum of the float32 w[:n] in float64, as four interleaved partial sums combined in a fixed order."""
     s0 = 0.0
     s1 = 0.0
     s2 = 0.0
     s3 = 0.0
     n4 = n - n % 4
     for j in range(0, n4, 4):
-        s0 += w[j]
-        s1 += w[j + 1]
-        s2 += w[j + 2]
-        s3 += w[j + 3]
+        s0 += np.float64(w[j])
+        s1 += np.float64(w[j + 1])
+        s2 += np.float64(w[j + 2])
+        s3 += np.float64(w[j + 3])
     for j in range(n4, n):
-        s0 += w[j]
+        s0 += np.float64(w[j])
     return (s0 + s1) + (s2 + s3)
 
 
@@ -251,27 +284,18 @@ def _sum_terms(wx, wy, wz, wp, n):
 
 
 @nb.njit(cache=True, fastmath=_FASTMATH, error_model="numpy")
-def _sum_particles(xi, yi, zi, e2i, n, px, py, pz, pm, pe2, fast, work):
+def _sum_particles(xi, yi, zi, e2i, n, px, py, pz, pm, pe2, work):
+    """One target's particle terms (float32, into the float32 ``work`` rows), summed in float64."""
     wx = work[0]
     wy = work[1]
     wz = work[2]
     wp = work[3]
-    # Two copies of the loop (estimated or exact 1/sqrt) so that each vectorises cleanly; this loop
-    # is bound by the square root and division, so the estimate pays (about 1.8x).
-    if fast:
-        for j in range(n):
-            dx = xi - px[j]
-            dy = yi - py[j]
-            dz = zi - pz[j]
-            rinv = _fast_inverse_sqrt(dx * dx + dy * dy + dz * dz + (e2i + pe2[j]))
-            wx[j], wy[j], wz[j], wp[j] = _particle_term(dx, dy, dz, rinv, pm[j])
-    else:
-        for j in range(n):
-            dx = xi - px[j]
-            dy = yi - py[j]
-            dz = zi - pz[j]
-            rinv = 1.0 / np.sqrt(dx * dx + dy * dy + dz * dz + (e2i + pe2[j]))
-            wx[j], wy[j], wz[j], wp[j] = _particle_term(dx, dy, dz, rinv, pm[j])
+    for j in range(n):
+        dx = xi - px[j]
+        dy = yi - py[j]
+        dz = zi - pz[j]
+        rinv = _ONE / np.sqrt(dx * dx + dy * dy + dz * dz + (e2i + pe2[j]))
+        wx[j], wy[j], wz[j], wp[j] = _particle_term(dx, dy, dz, rinv, pm[j])
     return _sum_terms(wx, wy, wz, wp, n)
 
 
@@ -281,13 +305,11 @@ def _sum_cells_quadrupole(xi, yi, zi, e2i, n, cx, cy, cz, cm, ce2, txx, txy, txz
     wy = work[1]
     wz = work[2]
     wp = work[3]
-    # Exact 1/sqrt here: this loop is bound by its multiply-adds, and the hardware square root and
-    # division run beside them (the estimate + Newton step would only add multiply-adds).
     for j in range(n):
         dx = xi - cx[j]
         dy = yi - cy[j]
         dz = zi - cz[j]
-        rinv = 1.0 / np.sqrt(dx * dx + dy * dy + dz * dz + (e2i + ce2[j]))
+        rinv = _ONE / np.sqrt(dx * dx + dy * dy + dz * dz + (e2i + ce2[j]))
         wx[j], wy[j], wz[j], wp[j] = _quadrupole_term(
             dx, dy, dz, rinv, cm[j], txx[j], txy[j], txz[j], tyy[j], tyz[j], tzz[j], tau[j])
     return _sum_terms(wx, wy, wz, wp, n)
@@ -297,8 +319,22 @@ def _sum_cells_quadrupole(xi, yi, zi, e2i, n, cx, cy, cz, cm, ce2, txx, txy, txz
 def _interaction_lists(bx0, by0, bz0, bx1, by1, bz1, xs, ys, zs, ms, e2s, first_child, num_children,
                        node_start, node_count, nodes, small_cell, plist, clist, stack):
     """Walk the tree for targets in the box [b*0, b*1]; fill ``plist`` (particles: x, y, z, m, eps^2)
-    and ``clist`` (accepted cells: com xyz, M, <eps^2>, 3 S, 3 tr(S) / 2).  Returns (n_particles,
-    n_cells), or (-1, -1) if a list would overflow its buffer (the caller grows them, walks again)."""
+    and ``clist`` (accepted cells: com xyz, M, <eps^2>, 3 S, 3 tr(S) / 2), as they are.  Returns
+    (n_particles, n_cells), or (-1, -1) if a list would overflow its buffer (the caller grows them,
+    walks again)."""
+    return _scaled_interaction_lists(bx0, by0, bz0, bx1, by1, bz1, xs, ys, zs, ms, e2s, first_child, num_children,
+                                     node_start, node_count, nodes, small_cell, 0.0, 0.0, 0.0, 1.0, 1.0, plist,
+                                     clist, stack)
+
+
+@nb.njit(cache=True)
+def _scaled_interaction_lists(bx0, by0, bz0, bx1, by1, bz1, xs, ys, zs, ms, e2s, first_child, num_children,
+                              node_start, node_count, nodes, small_cell, ox, oy, oz, inv_length, inv_mass, plist,
+                              clist, stack):
+    """:func:`_interaction_lists` writing positions relative to (ox, oy, oz), lengths x ``inv_length``
+    and masses x ``inv_mass`` into lists of any float type (the walk's float32 lists)."""
+    inv_area = inv_length * inv_length
+    inv_moment = inv_mass * inv_area
     pcap = plist.shape[1]
     ccap = clist.shape[1]
     npart = 0
@@ -331,9 +367,14 @@ def _interaction_lists(bx0, by0, bz0, bx1, by1, bz1, xs, ys, zs, ms, e2s, first_
         if accept and cnt > small_cell:
             if ncell >= ccap:
                 return -1, -1
-            for c in range(11):
-                clist[c, ncell] = nodes[node, c]
-            clist[11, ncell] = 0.5 * (nodes[node, 5] + nodes[node, 8] + nodes[node, 10])
+            clist[0, ncell] = (cx - ox) * inv_length
+            clist[1, ncell] = (cy - oy) * inv_length
+            clist[2, ncell] = (cz - oz) * inv_length
+            clist[3, ncell] = nodes[node, 3] * inv_mass
+            clist[4, ncell] = nodes[node, 4] * inv_area
+            for c in range(5, 11):
+                clist[c, ncell] = nodes[node, c] * inv_moment
+            clist[11, ncell] = 0.5 * (nodes[node, 5] + nodes[node, 8] + nodes[node, 10]) * inv_moment
             ncell += 1
         elif accept or first_child[node] < 0:
             # An opened leaf, or an accepted cell so small that its particles are cheaper and exact.
@@ -341,11 +382,11 @@ def _interaction_lists(bx0, by0, bz0, bx1, by1, bz1, xs, ys, zs, ms, e2s, first_
                 return -1, -1
             s = node_start[node]
             for q in range(cnt):
-                plist[0, npart + q] = xs[s + q]
-                plist[1, npart + q] = ys[s + q]
-                plist[2, npart + q] = zs[s + q]
-                plist[3, npart + q] = ms[s + q]
-                plist[4, npart + q] = e2s[s + q]
+                plist[0, npart + q] = (xs[s + q] - ox) * inv_length
+                plist[1, npart + q] = (ys[s + q] - oy) * inv_length
+                plist[2, npart + q] = (zs[s + q] - oz) * inv_length
+                plist[3, npart + q] = ms[s + q] * inv_mass
+                plist[4, npart + q] = e2s[s + q] * inv_area
             npart += cnt
         else:
             for c in range(first_child[node], first_child[node] + num_children[node]):
@@ -378,7 +419,7 @@ def _group_box(targets, t0, t1, xs, ys, zs):
 # otherwise go through the loops' scalar remainder, which costs about as much per target as a whole
 # vector iteration.  Lane groups are padded up to a multiple with copies of their last target
 # (computed, never written back).
-LANE_MULTIPLE = 4
+LANE_MULTIPLE = 8
 
 
 @nb.njit(inline="always")
@@ -387,41 +428,38 @@ def _padded_lanes(nt):
 
 
 @nb.njit(cache=True)
-def _load_targets(targets, t0, t1, lanes, xs, ys, zs, e2s, tile, acc_tile):
-    """Copy the group's targets into ``tile`` (rows x, y, z, eps^2), lanes past the last target
-    ``t1 - t0 .. lanes - 1`` repeating the last one, and zero ``acc_tile``."""
+def _load_targets(targets, t0, t1, lanes, xs, ys, zs, e2s, origin, inv_length, tile, acc_tile):
+    """Copy the group's targets into the float32 ``tile`` (rows x, y, z relative to ``origin``,
+    eps^2, in units of ``1 / inv_length``), lanes past the last target ``t1 - t0 .. lanes - 1``
+    repeating the last one, and zero the float64 ``acc_tile``."""
+    inv_area = inv_length * inv_length
     for t in range(lanes):
         k = targets[min(t0 + t, t1 - 1)]
-        tile[0, t] = xs[k]
-        tile[1, t] = ys[k]
-        tile[2, t] = zs[k]
-        tile[3, t] = e2s[k]
+        tile[0, t] = (xs[k] - origin[0]) * inv_length
+        tile[1, t] = (ys[k] - origin[1]) * inv_length
+        tile[2, t] = (zs[k] - origin[2]) * inv_length
+        tile[3, t] = e2s[k] * inv_area
         for c in range(4):
             acc_tile[c, t] = 0.0
 
 
 @nb.njit(cache=True)
-def _sum_group_lanes(nt, tile, acc_tile, npart, plist, ncell, clist, quadrupole, fast):
-    """Accumulate the group's particle list, then its cell list, into ``acc_tile`` (no G)."""
+def _sum_group_lanes(nt, tile, acc_tile, block, npart, plist, ncell, clist, quadrupole):
+    """Accumulate the group's particle list, then its cell list (float32), into ``acc_tile`` (no G)."""
     tx = tile[0]
     ty = tile[1]
     tz = tile[2]
     te2 = tile[3]
-    ax = acc_tile[0]
-    ay = acc_tile[1]
-    az = acc_tile[2]
-    ap = acc_tile[3]
-    _add_particles(nt, tx, ty, tz, te2, ax, ay, az, ap, npart, plist[0], plist[1], plist[2], plist[3], plist[4],
-                   fast)
+    _add_particles(nt, tx, ty, tz, te2, acc_tile, block, npart, plist[0], plist[1], plist[2], plist[3], plist[4])
     if quadrupole:
-        _add_cells_quadrupole(nt, tx, ty, tz, te2, ax, ay, az, ap, ncell, clist)
+        _add_cells_quadrupole(nt, tx, ty, tz, te2, acc_tile, block, ncell, clist)
     else:
-        _add_particles(nt, tx, ty, tz, te2, ax, ay, az, ap, ncell, clist[0], clist[1], clist[2], clist[3],
-                       clist[4], fast)
+        _add_particles(nt, tx, ty, tz, te2, acc_tile, block, ncell, clist[0], clist[1], clist[2], clist[3],
+                       clist[4])
 
 
 @nb.njit(cache=True)
-def _sum_group_one_by_one(nt, tile, acc_tile, npart, plist, ncell, clist, quadrupole, fast, work):
+def _sum_group_one_by_one(nt, tile, acc_tile, npart, plist, ncell, clist, quadrupole, work):
     """As :func:`_sum_group_lanes`, target by target through the work array."""
     for t in range(nt):
         xi = tile[0, t]
@@ -429,14 +467,14 @@ def _sum_group_one_by_one(nt, tile, acc_tile, npart, plist, ncell, clist, quadru
         zi = tile[2, t]
         e2i = tile[3, t]
         ax, ay, az, phi = _sum_particles(xi, yi, zi, e2i, npart, plist[0], plist[1], plist[2], plist[3], plist[4],
-                                         fast, work)
+                                         work)
         if quadrupole:
             bx, by, bz, bphi = _sum_cells_quadrupole(xi, yi, zi, e2i, ncell, clist[0], clist[1], clist[2], clist[3],
                                                      clist[4], clist[5], clist[6], clist[7], clist[8], clist[9],
                                                      clist[10], clist[11], work)
         else:
             bx, by, bz, bphi = _sum_particles(xi, yi, zi, e2i, ncell, clist[0], clist[1], clist[2], clist[3],
-                                              clist[4], fast, work)
+                                              clist[4], work)
         acc_tile[0, t] = ax + bx
         acc_tile[1, t] = ay + by
         acc_tile[2, t] = az + bz
@@ -445,55 +483,77 @@ def _sum_group_one_by_one(nt, tile, acc_tile, npart, plist, ncell, clist, quadru
 
 @nb.njit(cache=True, parallel=True, error_model="numpy")
 def walk_groups(xs, ys, zs, ms, e2s, targets, group_offsets, first_child, num_children, node_start,
-                node_count, nodes, quadrupole, fast, small_cell, chunk_bounds, chunk_order,
+                node_count, nodes, quadrupole, length_unit, mass_unit, small_cell, chunk_bounds, chunk_order,
                 acc, pot, list_sizes):
     """Tree walk for the groups ``targets[group_offsets[g]:group_offsets[g+1]]`` (sorted indices).
 
     ``nodes`` is the table of :func:`pack_nodes`.  Parallel task t handles the groups of chunk
-    c = ``chunk_order[t]``, i.e. ``chunk_bounds[c]:chunk_bounds[c+1]``.
+    c = ``chunk_order[t]``, i.e. ``chunk_bounds[c]:chunk_bounds[c+1]``.  ``length_unit`` and
+    ``mass_unit`` (powers of two, see :func:`single_precision_units`) are the units of the float32
+    pair terms.
     Writes ``acc[t]``, ``pot[t]`` (without G; the self term removed) for each target slot t and
     ``list_sizes[g] = (particles, cells)`` of group g's interaction lists.
     """
+    inv_length = 1.0 / length_unit
+    inv_mass = 1.0 / mass_unit
+    acc_unit = mass_unit * inv_length * inv_length
+    pot_unit = mass_unit * inv_length
     for task in nb.prange(chunk_order.size):
         pcap = 4096
         ccap = 2048
-        plist = np.empty((5, pcap))
-        clist = np.empty((12, ccap))
-        work = np.empty((4, pcap))
-        tile = np.empty((4, 256))
+        plist = np.empty((5, pcap), dtype=np.float32)
+        clist = np.empty((12, ccap), dtype=np.float32)
+        work = np.empty((4, max(pcap, ccap)), dtype=np.float32)
+        tile = np.empty((4, 256), dtype=np.float32)
         acc_tile = np.empty((4, 256))
+        block = np.empty((4, 256), dtype=np.float32)
+        origin = np.empty(3)
         stack = np.empty(1024, dtype=np.int64)  # depth <= 21 levels x 7 siblings waiting
         chunk = chunk_order[task]
         for g in range(chunk_bounds[chunk], chunk_bounds[chunk + 1]):
             t0 = group_offsets[g]
             t1 = group_offsets[g + 1]
             bx0, by0, bz0, bx1, by1, bz1 = _group_box(targets, t0, t1, xs, ys, zs)
+            origin[0] = 0.5 * (bx0 + bx1)
+            origin[1] = 0.5 * (by0 + by1)
+            origin[2] = 0.5 * (bz0 + bz1)
             while True:
-                npart, ncell = _interaction_lists(bx0, by0, bz0, bx1, by1, bz1, xs, ys, zs, ms, e2s, first_child,
-                                                  num_children, node_start, node_count, nodes, small_cell,
-                                                  plist, clist, stack)
+                npart, ncell = _scaled_interaction_lists(bx0, by0, bz0, bx1, by1, bz1, xs, ys, zs, ms, e2s,
+                                                         first_child, num_children, node_start, node_count, nodes,
+                                                         small_cell, origin[0], origin[1], origin[2], inv_length,
+                                                         inv_mass, plist, clist, stack)
                 if npart >= 0:
                     break
                 pcap *= 2
                 ccap *= 2
-                plist = np.empty((5, pcap))
-                clist = np.empty((12, ccap))
-                work = np.empty((4, pcap))
+                plist = np.empty((5, pcap), dtype=np.float32)
+                clist = np.empty((12, ccap), dtype=np.float32)
+                work = np.empty((4, max(pcap, ccap)), dtype=np.float32)
             list_sizes[g, 0] = npart
             list_sizes[g, 1] = ncell
             lanes = _padded_lanes(t1 - t0)
             if lanes > tile.shape[1]:
-                tile = np.empty((4, lanes))
+                tile = np.empty((4, lanes), dtype=np.float32)
                 acc_tile = np.empty((4, lanes))
-            _load_targets(targets, t0, t1, lanes, xs, ys, zs, e2s, tile, acc_tile)
+                block = np.empty((4, lanes), dtype=np.float32)
+            _load_targets(targets, t0, t1, lanes, xs, ys, zs, e2s, origin, inv_length, tile, acc_tile)
             if t1 - t0 >= _LANE_MIN:
-                _sum_group_lanes(lanes, tile, acc_tile, npart, plist, ncell, clist, quadrupole, fast)
+                _sum_group_lanes(lanes, tile, acc_tile, block, npart, plist, ncell, clist, quadrupole)
             else:
-                _sum_group_one_by_one(t1 - t0, tile, acc_tile, npart, plist, ncell, clist, quadrupole, fast, work)
+                _sum_group_one_by_one(t1 - t0, tile, acc_tile, npart, plist, ncell, clist, quadrupole, work)
             for t in range(t1 - t0):
-                acc[t0 + t, 0] = acc_tile[0, t]
-                acc[t0 + t, 1] = acc_tile[1, t]
-                acc[t0 + t, 2] = acc_tile[2, t]
+                acc[t0 + t, 0] = acc_tile[0, t] * acc_unit
+                acc[t0 + t, 1] = acc_tile[1, t] * acc_unit
+                acc[t0 + t, 2] = acc_tile[2, t] * acc_unit
                 # The target itself is in its own (always opened) leaf: remove -m_i / sqrt(2 eps_i^2).
                 k = targets[t0 + t]
-                pot[t0 + t] = acc_tile[3, t] + ms[k] / np.sqrt(2.0 * e2s[k])
+                pot[t0 + t] = acc_tile[3, t] * pot_unit + ms[k] / np.sqrt(2.0 * e2s[k])
+
+
+def single_precision_units(root_side: float, total_mass: float) -> tuple[float, float]:
+    """Length and mass units (powers of two, so scaling by them is exact) of the walk's float32 pair
+    terms: the smallest power of two >= the root cell's side, and the power of two nearest the
+    total mass (1 for a massless set)."""
+    length = math.ldexp(1.0, math.frexp(root_side)[1]) if root_side > 0.0 else 1.0
+    mass = math.ldexp(1.0, math.frexp(total_mass)[1]) if total_mass > 0.0 else 1.0
+    return length, mass
