@@ -183,11 +183,7 @@ def _add_particles(nt, tx, ty, tz, te2, acc, block, n, px, py, pz, pm, pe2):
     az = block[2]
     ap = block[3]
     for b0 in range(0, n, _BLOCK):
-        for t in range(nt):
-            ax[t] = 0.0
-            ay[t] = 0.0
-            az[t] = 0.0
-            ap[t] = 0.0
+        _zero_block(nt, block)
         for j in range(b0, min(b0 + _BLOCK, n)):
             sx = px[j]
             sy = py[j]
@@ -208,6 +204,13 @@ def _add_particles(nt, tx, ty, tz, te2, acc, block, n, px, py, pz, pm, pe2):
 
 
 @nb.njit(inline="always")
+def _zero_block(nt, block):
+    for c in range(4):
+        for t in range(nt):
+            block[c, t] = 0.0
+
+
+@nb.njit(inline="always")
 def _flush_block(nt, block, acc):
     for c in range(4):
         for t in range(nt):
@@ -223,11 +226,7 @@ def _add_cells_quadrupole(nt, tx, ty, tz, te2, acc, block, n, clist):
     az = block[2]
     ap = block[3]
     for b0 in range(0, n, _BLOCK):
-        for t in range(nt):
-            ax[t] = 0.0
-            ay[t] = 0.0
-            az[t] = 0.0
-            ap[t] = 0.0
+        _zero_block(nt, block)
         for j in range(b0, min(b0 + _BLOCK, n)):
             sx = clist[0, j]
             sy = clist[1, j]
