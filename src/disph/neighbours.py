@@ -28,7 +28,15 @@ import numba as nb
 import numpy as np
 
 from .kernels import DEFAULT_KERNEL, VOLUME_UNIT_SPHERE, kernel_dw, kernel_w
-from .tree import SERIAL_LIST_LEAVES, Octree, identity_order, interaction_lists, leaf_hmax, leaves_with
+from .tree import (
+    SERIAL_LIST_LEAVES,
+    Octree,
+    balanced_rows,
+    identity_order,
+    interaction_lists,
+    leaf_hmax,
+    leaves_with,
+)
 
 COUNT = 0
 SMOOTHED = 1
@@ -310,15 +318,16 @@ def _solve_leaf(
 
 @nb.njit(cache=True, parallel=True)
 def _solve_pass(
-    mode, kernel_id, dim, periodic, box_size, x, smoothing_length, pending, leaves, node_start, node_count,
+    mode, kernel_id, dim, periodic, box_size, x, smoothing_length, pending, rows, leaves, node_start, node_count,
     bbox_min, bbox_max, offsets, nodes, search_radius, slack, target, tolerance, volume_unit, max_iterations,
     neighbour_count, needs_more,
 ):
-    """One pass over the leaves holding pending particles (:func:`_solve_leaf`).  Sets
-    ``needs_more[i]`` when the candidates within the leaf's search radius were too few for i.
-    The caller runs it on one thread for a few leaves (``numba.set_num_threads``)."""
-    for li in nb.prange(leaves.size):
-        _solve_leaf(np.int64(li), mode, kernel_id, dim, periodic, box_size, x, smoothing_length, pending, leaves,
+    """One pass over the leaves ``rows`` holding pending particles (:func:`_solve_leaf`;
+    :func:`disph.tree.balanced_rows`).  Sets ``needs_more[i]`` when the candidates within the
+    leaf's search radius were too few for i.  The caller runs it on one thread for a few leaves
+    (``numba.set_num_threads``)."""
+    for k in nb.prange(rows.size):
+        _solve_leaf(rows[k], mode, kernel_id, dim, periodic, box_size, x, smoothing_length, pending, leaves,
                     node_start, node_count, bbox_min, bbox_max, offsets, nodes, search_radius, slack, target,
                     tolerance, volume_unit, max_iterations, neighbour_count, needs_more)
 
@@ -417,9 +426,11 @@ def _solve_in_tree_order(tree: Octree, x: np.ndarray, h: np.ndarray, pending: np
         mask = leaves_with(tree.order, tree.leaves, tree.node_start, tree.node_count, pending)
         offsets, nodes = interaction_lists(tree, search, symmetric=False, leaf_mask=mask)
         # a few leaves: one thread (waking the others costs more than the work)
-        nb.set_num_threads(1 if np.count_nonzero(mask) < SERIAL_LIST_LEAVES else threads)
+        pass_threads = 1 if np.count_nonzero(mask) < SERIAL_LIST_LEAVES else threads
+        nb.set_num_threads(pass_threads)
         try:
-            _solve_pass(mode, kid, dim, tree.periodic, tree.box_size, x, h, pending, tree.leaves, tree.node_start,
+            _solve_pass(mode, kid, dim, tree.periodic, tree.box_size, x, h, pending,
+                        balanced_rows(mask, pass_threads), tree.leaves, tree.node_start,
                         tree.node_count, tree.node_bbox_min, tree.node_bbox_max, offsets, nodes, search, slack,
                         float(settings.target), float(settings.tolerance), volume_unit, settings.max_iterations,
                         counts, needs_more)

@@ -610,3 +610,26 @@ def leaf_hmax(order, leaves, start, count, smoothing_length) -> np.ndarray:
 def leaves_with(order, leaves, start, count, flag) -> np.ndarray:
     """True for each leaf holding at least one particle with ``flag`` set."""
     return _per_leaf(_leaves_with_serial, _leaves_with_parallel, order, leaves, start, count, flag, np.bool_)
+
+
+def chunk_schedule(num_items: int, num_threads: int, chunks_per_thread: int = 16):
+    """Split ``num_items`` loop iterations into contiguous chunks and order them so that each thread's
+    block of iterations (numba hands each thread one contiguous range of a ``prange``) samples chunks
+    from the whole curve: neighbouring regions of unequal cost, e.g. the clustered active particles
+    of a block step, are spread over the threads.  Returns (chunk bounds, chunk order)."""
+    nchunks = max(1, min(num_items, num_threads * chunks_per_thread))
+    bounds = np.linspace(0, num_items, nchunks + 1).round().astype(np.int64)
+    per_thread = -(-nchunks // num_threads)
+    order = np.arange(per_thread * num_threads).reshape(per_thread, num_threads).T.ravel()
+    return bounds, order[order < nchunks].astype(np.int64)
+
+
+def balanced_rows(leaf_mask: np.ndarray, num_threads: int) -> np.ndarray:
+    """Positions (in ``tree.leaves``) of the leaves with ``leaf_mask`` set, in the order in which a
+    ``prange`` over them gives every thread a share of the whole curve (:func:`chunk_schedule`):
+    each leaf's work is independent, so the order changes no result."""
+    rows = np.flatnonzero(leaf_mask).astype(np.int64)
+    if num_threads <= 1 or rows.size <= num_threads:
+        return rows
+    bounds, order = chunk_schedule(rows.size, num_threads)
+    return np.concatenate([rows[bounds[c]:bounds[c + 1]] for c in order])

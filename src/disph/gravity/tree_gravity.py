@@ -6,7 +6,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ..tree import Octree, build_octree
+from ..tree import Octree, build_octree, chunk_schedule
 from ._checks import (
     active_indices,
     check_finite_output,
@@ -17,7 +17,6 @@ from ._checks import (
 )
 from .moments import GravityMoments, compute_moments_unchecked
 from .walk import (
-    chunk_schedule,
     group_nodes,
     pack_nodes,
     scatter_rows,

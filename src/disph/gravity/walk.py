@@ -90,17 +90,6 @@ def scatter_rows(values, rows, out):
             out[rows[k], d] = values[k, d]
 
 
-def chunk_schedule(num_groups: int, num_threads: int, chunks_per_thread: int = 16):
-    """Split ``num_groups`` walks into contiguous chunks and order them so that each thread's
-    block of tasks (numba hands each thread a contiguous range of iterations) samples chunks
-    from the whole curve: neighbouring regions of unequal cost are spread over the threads."""
-    nchunks = max(1, min(num_groups, num_threads * chunks_per_thread))
-    bounds = np.linspace(0, num_groups, nchunks + 1).round().astype(np.int64)
-    per_thread = -(-nchunks // num_threads)
-    order = np.arange(per_thread * num_threads).reshape(per_thread, num_threads).T.ravel()
-    return bounds, order[order < nchunks].astype(np.int64)
-
-
 @nb.njit(cache=True)
 def group_nodes(first_child, num_children, count, group_size):
     """Nodes that become walk groups: the largest nodes holding at most ``group_size`` particles

@@ -56,6 +56,7 @@ from ..neighbours import (
 from ..particles import ParticleSet, check_finite
 from ..tree import (
     SERIAL_LIST_LEAVES,
+    balanced_rows,
     build_octree,
     identity_order,
     interaction_lists,
@@ -85,10 +86,12 @@ leave their cells every few block steps, and a new tree costs a pass over every 
 class NeighbourLists(NamedTuple):
     """The tree and interaction lists one loop pass runs over (:mod:`disph.tree`): the
     ``active`` mask, the leaves with their candidate nodes ``nodes[offsets[l]:offsets[l+1]]``,
-    and the nodes' particle ranges, bounding boxes and largest supports (``node_hmax``, as
-    :func:`disph.tree.update_node_hmax` left it for the lists)."""
+    the positions ``rows`` (in ``leaves``) of the leaves holding active particles, in the order
+    of :func:`disph.tree.balanced_rows`, and the nodes' particle ranges, bounding boxes and largest
+    supports (``node_hmax``, as :func:`disph.tree.update_node_hmax` left it for the lists)."""
 
     active: np.ndarray
+    rows: np.ndarray
     leaves: np.ndarray
     offsets: np.ndarray
     nodes: np.ndarray
@@ -147,9 +150,13 @@ class HydroConstants(NamedTuple):
     scheme: tuple
 
 
-def neighbour_lists(tree, offsets, nodes, active) -> NeighbourLists:
-    """The lists of one loop pass over ``active`` particles."""
-    return NeighbourLists(active, tree.leaves, offsets, nodes, tree.node_start, tree.node_count,
+def neighbour_lists(tree, offsets, nodes, active, rows=None) -> NeighbourLists:
+    """The lists of one loop pass over ``active`` particles; ``rows``: :func:`disph.tree.balanced_rows`
+    of the leaves holding them (found here when not given)."""
+    if rows is None:
+        rows = balanced_rows(leaves_with(tree.order, tree.leaves, tree.node_start, tree.node_count, active),
+                             nb.get_num_threads())
+    return NeighbourLists(active, rows, tree.leaves, offsets, nodes, tree.node_start, tree.node_count,
                           tree.node_bbox_min, tree.node_bbox_max, tree.node_hmax)
 
 
@@ -319,7 +326,9 @@ def _make_density_loop(scheme_key, n_state, kid, dim, use_balsara):
         neighbour_count = arrays.neighbour_count
         box_size, periodic, gamma, params, alpha_cond_max = (constants.box_size, constants.periodic, constants.gamma,
                                                              constants.scheme, constants.alpha_cond_max)
-        for li in nb.prange(leaves.size):
+        rows = lists.rows
+        for k in nb.prange(rows.size):  # the leaves holding active particles, spread over the threads
+            li = rows[k]
             leaf = leaves[li]
             if not leaf_has_flagged(active, leaf, node_start, node_count):
                 continue  # before any buffer is allocated
@@ -547,7 +556,9 @@ def _make_force_loop(scheme_key, n_state, kid, dim):
         acceleration, du_dt, signal_velocity = arrays.acceleration, arrays.du_dt, arrays.signal_velocity
         box_size, periodic, gamma, params = constants.box_size, constants.periodic, constants.gamma, constants.scheme
         beta, cond_prefactor, use_conductivity = constants.beta, constants.cond_prefactor, constants.conductivity
-        for li in nb.prange(leaves.size):
+        rows = lists.rows
+        for k in nb.prange(rows.size):  # the leaves holding active particles, spread over the threads
+            li = rows[k]
             leaf = leaves[li]
             if not leaf_has_flagged(active, leaf, node_start, node_count):
                 continue  # before any buffer is allocated
@@ -747,14 +758,17 @@ class HydroSolver:
             raise ValueError(f"a {dim}D run needs the unused position components to be zero")
 
     def _lists(self, tree, h, active):
-        """Symmetric interaction lists for the leaves holding active particles."""
+        """Symmetric interaction lists for the leaves holding active particles, and those leaves'
+        :func:`~disph.tree.balanced_rows`."""
         update_node_hmax(tree, h)
         search = tree.node_hmax[tree.leaves]  # each leaf's largest H, just set
         mask = leaves_with(tree.order, tree.leaves, tree.node_start, tree.node_count, active)
-        return interaction_lists(tree, search, symmetric=True, leaf_mask=mask)
+        offsets, nodes = interaction_lists(tree, search, symmetric=True, leaf_mask=mask)
+        return offsets, nodes, balanced_rows(mask, nb.get_num_threads())
 
-    def _run_density(self, tree, offsets, nodes, gas, active):
-        self._density_loop(neighbour_lists(tree, offsets, nodes, active), self._arrays(gas), self._constants)
+    def _run_density(self, tree, offsets, nodes, gas, active, rows=None):
+        self._density_loop(neighbour_lists(tree, offsets, nodes, active, rows), self._arrays(gas),
+                           self._constants)
 
     def _converged(self, gas, index: np.ndarray) -> np.ndarray:
         """Whether the particles ``index`` have their neighbour target (a bool per index)."""
@@ -794,7 +808,7 @@ class HydroSolver:
         at a synchronised time calls :meth:`limited_bins` before its first compute."""
         active = np.ones(len(gas), dtype=np.bool_)
         tree, active = self._tree_for(gas, active)
-        offsets, nodes = self._lists(tree, gas.smoothing_length, active)
+        offsets, nodes, _rows = self._lists(tree, gas.smoothing_length, active)
         self._last_lists = (tree, offsets, nodes, active)
 
     def tree_state(self) -> dict[str, np.ndarray] | None:
@@ -860,8 +874,8 @@ class HydroSolver:
             # the solver finds the rest (usually in one pass).
             smoothing_length_from_tree(tree, cfg.neighbours.target, h, unset)
             solve_smoothing_lengths(tree, gas.positions, h, cfg.neighbours, unset)
-        offsets, nodes = self._lists(tree, h, active)
-        self._run_density(tree, offsets, nodes, gas, active)
+        offsets, nodes, rows = self._lists(tree, h, active)
+        self._run_density(tree, offsets, nodes, gas, active, rows)
         # theory.md §1.4–1.5: only particles whose support misses the neighbour target go
         # through the solver; the density loop above already counted their neighbours.
         unconverged_index = index[~self._converged(gas, index)]
@@ -872,9 +886,9 @@ class HydroSolver:
             solve_smoothing_lengths(tree, gas.positions, h, cfg.neighbours, unconverged)
             grown = leaf_hmax(tree.order, tree.leaves, tree.node_start, tree.node_count, h) > searched
             if grown.any():  # lists built for smaller supports miss pairs: rebuild
-                offsets, nodes = self._lists(tree, h, active)
+                offsets, nodes, rows = self._lists(tree, h, active)
             self._run_density(tree, offsets, nodes, gas, unconverged)
-        self._force_loop(neighbour_lists(tree, offsets, nodes, active), self._arrays(gas), self._constants)
+        self._force_loop(neighbour_lists(tree, offsets, nodes, active, rows), self._arrays(gas), self._constants)
         self._last_lists = (tree, offsets, nodes, active)
         if time is not None:
             gas.density_time[index] = time
@@ -981,20 +995,21 @@ def _limit_leaf(li, dim, periodic, flag, need, leaves, offsets, nodes, node_star
 
 
 @nb.njit(cache=True, parallel=True)
-def _limited_bins_loop(dim, periodic, flag, need, leaves, offsets, nodes, node_start, node_count, bbox_min,
+def _limited_bins_loop(dim, periodic, flag, need, rows, leaves, offsets, nodes, node_start, node_count, bbox_min,
                        bbox_max, node_hmax, x, h, box_size, time_bin, leaf_min_bin, limit, out):
-    for li in nb.prange(leaves.size):
-        _limit_leaf(li, dim, periodic, flag, need, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max,
-                    node_hmax, x, h, box_size, time_bin, leaf_min_bin, limit, out)
+    """The limiter over the leaves ``rows`` (:func:`disph.tree.balanced_rows` of the flagged ones)."""
+    for k in nb.prange(rows.size):
+        _limit_leaf(rows[k], dim, periodic, flag, need, leaves, offsets, nodes, node_start, node_count, bbox_min,
+                    bbox_max, node_hmax, x, h, box_size, time_bin, leaf_min_bin, limit, out)
 
 
 @nb.njit(cache=True)
-def _limited_bins_loop_serial(dim, periodic, flag, need, leaves, offsets, nodes, node_start, node_count,
+def _limited_bins_loop_serial(dim, periodic, flag, need, rows, leaves, offsets, nodes, node_start, node_count,
                               bbox_min, bbox_max, node_hmax, x, h, box_size, time_bin, leaf_min_bin, limit, out):
     """:func:`_limited_bins_loop` on one thread, for a few flagged leaves."""
-    for li in range(leaves.size):
-        _limit_leaf(li, dim, periodic, flag, need, leaves, offsets, nodes, node_start, node_count, bbox_min, bbox_max,
-                    node_hmax, x, h, box_size, time_bin, leaf_min_bin, limit, out)
+    for k in range(rows.size):
+        _limit_leaf(rows[k], dim, periodic, flag, need, leaves, offsets, nodes, node_start, node_count, bbox_min,
+                    bbox_max, node_hmax, x, h, box_size, time_bin, leaf_min_bin, limit, out)
 
 
 def _limited_bins(solver: HydroSolver, gas: ParticleSet, time_bin: np.ndarray, limit: int,
@@ -1011,9 +1026,11 @@ def _limited_bins(solver: HydroSolver, gas: ParticleSet, time_bin: np.ndarray, l
     out = bins.copy()
     leaf_min = _leaf_min_bins(tree.leaves, tree.node_start, tree.node_count, bins, np.ones(bins.size, dtype=np.bool_),
                               tree.node_start.size)
-    loop = _limited_bins_loop_serial if np.count_nonzero(mask) < SERIAL_LIST_LEAVES else _limited_bins_loop
+    serial = np.count_nonzero(mask) < SERIAL_LIST_LEAVES
+    loop = _limited_bins_loop_serial if serial else _limited_bins_loop
+    rows = balanced_rows(mask, 1 if serial else nb.get_num_threads())
     need = np.zeros(len(gas), dtype=np.bool_)
-    loop(cfg.dim, cfg.periodic, flags, need, tree.leaves, offsets, nodes, tree.node_start, tree.node_count,
+    loop(cfg.dim, cfg.periodic, flags, need, rows, tree.leaves, offsets, nodes, tree.node_start, tree.node_count,
          tree.node_bbox_min, tree.node_bbox_max, tree.node_hmax, gas.positions, h, solver._box, bins, leaf_min, limit,
          out)
     return out
