@@ -1,7 +1,9 @@
 """The SPH neighbour loops, generic over the hydro scheme (theory.md §2–5).
 
 Two loops, both gathers over the leaf interaction lists of :mod:`disph.tree`,
-``prange`` over leaves, writing only particle i (no races, no atomics).  Each leaf's
+``prange`` over the leaves holding active particles, writing only particle i (no races, no
+atomics); the leaves come in the order of :func:`disph.tree.balanced_rows`, so that a block
+step's clustered active particles are shared by every thread.  Each leaf's
 candidates are narrowed once more for each run of ``GROUP_SIZE`` particles
 (:func:`disph.neighbours.narrow_candidates`); the pair arithmetic runs over contiguous
 tables (vectorised) and the sums follow in neighbour order, so the results do not
