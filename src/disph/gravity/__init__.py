@@ -20,8 +20,10 @@ Choices beyond theory.md §6.2, all keeping its criterion (l/d < theta from the 
   list entry is summed for all the group's targets at once (targets as vector lanes, terms added
   in list order: no reassociation, results independent of the numba cache state);
 * accepted cells of <= 2 particles are summed particle by particle (exact, no dearer);
-* particle–particle terms seed 1/sqrt with the float32 estimate plus one float64 Newton step
-  (relative error < 1e-13) when every r^2 + eps_i^2 + eps_j^2 fits in float32's range.
+* the pair terms are float32 (positions relative to the group, lengths and masses in power-of-two
+  units; ~1e-7 relative, four orders below the truncation error), summed in float32 over blocks of
+  64 list entries and in float64 across blocks; the tree, moments, criteria and lists are float64
+  (theory.md §6.2, Precision).  A softening below 1e-12 of the tree's size is refused.
 """
 
 from .direct import direct_accelerations, potential_energy
