@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from disph import tree as tree_module
-from disph.tree import box_distance2, build_octree, interaction_lists, leaf_hmax, update_node_hmax
+from disph.tree import balanced_rows, box_distance2, build_octree, interaction_lists, leaf_hmax, update_node_hmax
 
 
 def reference_lists(tree, search, symmetric):
@@ -49,3 +49,23 @@ def test_lists_in_rows_equal_the_serial_walk_and_the_all_pairs_reference(monkeyp
         for li in range(tree.leaves.size):
             got = nodes[offsets[li]:offsets[li + 1]]
             assert sorted(got) == (expected[li] if mask[li] else [])
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3, 8])
+def test_balanced_rows_cover_the_flagged_leaves_once_and_spread_them_over_the_threads(threads):
+    # Flagged leaves clustered at the start of the curve (a block step's inner bins): each is listed
+    # exactly once, and numba's even split of the rows into per-thread ranges gives every thread
+    # some of the first and some of the last flagged leaves.
+    mask = np.zeros(5000, dtype=bool)
+    mask[:1200] = True
+    mask[4000:4010] = True
+    rows = balanced_rows(mask, threads)
+    assert rows.dtype == np.int64
+    assert np.array_equal(np.sort(rows), np.flatnonzero(mask))
+    if threads > 1:
+        flagged = np.flatnonzero(mask)
+        for part in np.array_split(rows, threads):
+            assert part.min() < flagged[flagged.size // 4] and part.max() > flagged[3 * flagged.size // 4]
+    else:
+        assert np.array_equal(rows, np.flatnonzero(mask))
+    assert balanced_rows(np.zeros(10, dtype=bool), threads).size == 0

@@ -100,6 +100,36 @@ def test_results_independent_of_thread_count(scheme):
     assert np.array_equal(results[0].du_dt, results[1].du_dt)
 
 
+def test_clustered_active_particles_give_the_same_forces_on_any_thread_count():
+    # A block step's active particles sit together (here the corner x, y, z < 0.3 of the box): the
+    # loops hand their leaves to the threads in a balanced order, and each particle's sums are the
+    # same whichever thread runs its leaf.  Bitwise equal to one thread and to the same particles'
+    # values in an all-active compute.
+    config = HydroConfig(scheme="disph", dim=3, periodic=True, box_size=1.0)
+    full = random_gas(3000, 3, np.random.default_rng(9))
+    HydroSolver(config).compute(full)
+    results = []
+    for threads in (1, numba.config.NUMBA_NUM_THREADS):
+        numba.set_num_threads(threads)
+        try:
+            gas = random_gas(3000, 3, np.random.default_rng(9))
+            solver = HydroSolver(config)
+            solver.compute(gas)  # smoothing lengths and the tree of an all-active step
+            active = np.all(gas.positions < 0.3, axis=1)
+            gas.acceleration_hydro[active] = np.nan  # must be written again
+            solver.compute(gas, active=active)
+            results.append((gas.ids[active], gas.acceleration_hydro[active], gas.du_dt[active]))
+        finally:
+            numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    assert results[0][0].size > 50
+    for ids, acc, dudt in results:
+        assert np.array_equal(ids, results[0][0])
+        assert np.array_equal(acc, results[0][1]) and np.array_equal(dudt, results[0][2])
+    order = np.argsort(full.ids)
+    where = order[np.searchsorted(full.ids, results[0][0], sorter=order)]
+    assert np.array_equal(results[0][1], full.acceleration_hydro[where])
+
+
 @pytest.mark.parametrize(
     "field,index,value,message",
     [
