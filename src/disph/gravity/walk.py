@@ -164,82 +164,71 @@ _FASTMATH = {"nnan", "ninf", "nsz", "arcp", "afn", "contract"}
 
 
 @nb.njit(cache=True, fastmath=_FASTMATH, error_model="numpy")
-def _add_particles(nt, tx, ty, tz, te2, acc, block, n, px, py, pz, pm, pe2):
-    """Add the particle terms of list entries 0..n-1 (float32) to the float64 accumulators
-    ``acc[0:4, :nt]`` of targets 0..nt-1, through the float32 block sums ``block``."""
-    ax = block[0]
-    ay = block[1]
-    az = block[2]
-    ap = block[3]
-    for b0 in range(0, n, _BLOCK):
-        _zero_block(nt, block)
-        for j in range(b0, min(b0 + _BLOCK, n)):
-            sx = px[j]
-            sy = py[j]
-            sz = pz[j]
-            sm = pm[j]
-            se2 = pe2[j]
-            for t in range(nt):
-                dx = tx[t] - sx
-                dy = ty[t] - sy
-                dz = tz[t] - sz
-                rinv = _ONE / np.sqrt(dx * dx + dy * dy + dz * dz + (te2[t] + se2))
-                fx, fy, fz, phi = _particle_term(dx, dy, dz, rinv, sm)
-                ax[t] += fx
-                ay[t] += fy
-                az[t] += fz
-                ap[t] += phi
-        _flush_block(nt, block, acc)
-
-
-@nb.njit(inline="always")
-def _zero_block(nt, block):
-    for c in range(4):
+def _particle_block(nt, tx, ty, tz, te2, block, j0, j1, entries):
+    """Add the particle terms of list entries j0..j1-1 (rows x, y, z, m, eps^2 of the float32
+    ``entries``) to the float32 block sums of targets 0..nt-1."""
+    for j in range(j0, j1):
+        sx = entries[0, j]
+        sy = entries[1, j]
+        sz = entries[2, j]
+        sm = entries[3, j]
+        se2 = entries[4, j]
         for t in range(nt):
-            block[c, t] = 0.0
-
-
-@nb.njit(inline="always")
-def _flush_block(nt, block, acc):
-    for c in range(4):
-        for t in range(nt):
-            acc[c, t] += np.float64(block[c, t])
+            dx = tx[t] - sx
+            dy = ty[t] - sy
+            dz = tz[t] - sz
+            rinv = _ONE / np.sqrt(dx * dx + dy * dy + dz * dz + (te2[t] + se2))
+            fx, fy, fz, phi = _particle_term(dx, dy, dz, rinv, sm)
+            block[0, t] += fx
+            block[1, t] += fy
+            block[2, t] += fz
+            block[3, t] += phi
 
 
 @nb.njit(cache=True, fastmath=_FASTMATH, error_model="numpy")
-def _add_cells_quadrupole(nt, tx, ty, tz, te2, acc, block, n, clist):
-    """Add the quadrupole terms of accepted cells 0..n-1 (rows of the float32 cell list) to the
-    accumulators of targets 0..nt-1, as :func:`_add_particles`."""
-    ax = block[0]
-    ay = block[1]
-    az = block[2]
-    ap = block[3]
+def _cell_block(nt, tx, ty, tz, te2, block, j0, j1, entries):
+    """As :func:`_particle_block` for the quadrupole terms of accepted cells (the cell list's rows)."""
+    for j in range(j0, j1):
+        sx = entries[0, j]
+        sy = entries[1, j]
+        sz = entries[2, j]
+        sm = entries[3, j]
+        se2 = entries[4, j]
+        txx = entries[5, j]
+        txy = entries[6, j]
+        txz = entries[7, j]
+        tyy = entries[8, j]
+        tyz = entries[9, j]
+        tzz = entries[10, j]
+        tau = entries[11, j]
+        for t in range(nt):
+            dx = tx[t] - sx
+            dy = ty[t] - sy
+            dz = tz[t] - sz
+            rinv = _ONE / np.sqrt(dx * dx + dy * dy + dz * dz + (te2[t] + se2))
+            fx, fy, fz, phi = _quadrupole_term(dx, dy, dz, rinv, sm, txx, txy, txz, tyy, tyz, tzz, tau)
+            block[0, t] += fx
+            block[1, t] += fy
+            block[2, t] += fz
+            block[3, t] += phi
+
+
+@nb.njit(cache=True)
+def _add_in_blocks(nt, tile, acc, block, n, entries, quadrupole):
+    """Add the terms of list entries 0..n-1 (particles, or quadrupole cells) to the float64
+    accumulators ``acc[0:4, :nt]`` of targets 0..nt-1, through float32 sums over blocks of _BLOCK."""
     for b0 in range(0, n, _BLOCK):
-        _zero_block(nt, block)
-        for j in range(b0, min(b0 + _BLOCK, n)):
-            sx = clist[0, j]
-            sy = clist[1, j]
-            sz = clist[2, j]
-            sm = clist[3, j]
-            se2 = clist[4, j]
-            txx = clist[5, j]
-            txy = clist[6, j]
-            txz = clist[7, j]
-            tyy = clist[8, j]
-            tyz = clist[9, j]
-            tzz = clist[10, j]
-            tau = clist[11, j]
+        b1 = min(b0 + _BLOCK, n)
+        for c in range(4):
             for t in range(nt):
-                dx = tx[t] - sx
-                dy = ty[t] - sy
-                dz = tz[t] - sz
-                rinv = _ONE / np.sqrt(dx * dx + dy * dy + dz * dz + (te2[t] + se2))
-                fx, fy, fz, phi = _quadrupole_term(dx, dy, dz, rinv, sm, txx, txy, txz, tyy, tyz, tzz, tau)
-                ax[t] += fx
-                ay[t] += fy
-                az[t] += fz
-                ap[t] += phi
-        _flush_block(nt, block, acc)
+                block[c, t] = 0.0
+        if quadrupole:
+            _cell_block(nt, tile[0], tile[1], tile[2], tile[3], block, b0, b1, entries)
+        else:
+            _particle_block(nt, tile[0], tile[1], tile[2], tile[3], block, b0, b1, entries)
+        for c in range(4):
+            for t in range(nt):
+                acc[c, t] += np.float64(block[c, t])
 
 
 # Groups with fewer active targets than this (e.g. the few active particles of a block step)
@@ -434,16 +423,8 @@ def _load_targets(targets, t0, t1, lanes, xs, ys, zs, e2s, origin, inv_length, t
 @nb.njit(cache=True)
 def _sum_group_lanes(nt, tile, acc_tile, block, npart, plist, ncell, clist, quadrupole):
     """Accumulate the group's particle list, then its cell list (float32), into ``acc_tile`` (no G)."""
-    tx = tile[0]
-    ty = tile[1]
-    tz = tile[2]
-    te2 = tile[3]
-    _add_particles(nt, tx, ty, tz, te2, acc_tile, block, npart, plist[0], plist[1], plist[2], plist[3], plist[4])
-    if quadrupole:
-        _add_cells_quadrupole(nt, tx, ty, tz, te2, acc_tile, block, ncell, clist)
-    else:
-        _add_particles(nt, tx, ty, tz, te2, acc_tile, block, ncell, clist[0], clist[1], clist[2], clist[3],
-                       clist[4])
+    _add_in_blocks(nt, tile, acc_tile, block, npart, plist, False)
+    _add_in_blocks(nt, tile, acc_tile, block, ncell, clist, quadrupole)  # monopole cells: rows 0-4
 
 
 @nb.njit(cache=True)
