@@ -134,7 +134,11 @@ from disph.parallel.domain import weighted_splitters
 comm = world()
 keys = np.arange(100) + 100 * comm.rank          # rank 0: keys 0..99, rank 1: keys 100..199
 weights = np.full(100, 1.0 + 2.0 * comm.rank)    # weight 1 on rank 0, 3 on rank 1: total 400
-print("splitter", int(weighted_splitters(keys[::-1].copy(), weights, comm)[0]))
+splitter = weighted_splitters(keys[::-1].copy(), weights, comm)[0]
+# one line, from rank 0 only: two ranks printing at once interleave their characters
+every_rank, _ = comm.allgatherv(np.array([splitter], dtype=np.int64))
+if comm.rank == 0:
+    print("splitters", " ".join(str(int(value)) for value in every_rank))
 """
 
 
@@ -144,4 +148,4 @@ def test_splitters_balance_weight_not_count_across_ranks():
     done = subprocess.run([mpirun(), "-n", "2", sys.executable, "-c", _SPLITTER_SCRIPT], env=env,
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
-    assert done.stdout.split().count("134") == 2, done.stdout  # both ranks agree
+    assert done.stdout.split() == ["splitters", "134", "134"], done.stdout  # both ranks agree
