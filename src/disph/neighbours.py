@@ -167,6 +167,17 @@ def _count_mode_h(h, cnt, buf, m, rmax, target, tolerance):
     ntarget = int(target + 0.5)
     if m <= ntarget:
         return -1.0, 0
+    h, _r_out = exact_count_h(buf, m, ntarget)
+    if h >= rmax:
+        return -1.0, 0
+    return h, _count_below(buf, m, h * h)
+
+
+@nb.njit(inline="always", cache=True)
+def exact_count_h(buf, m, ntarget):
+    """theory.md §1.4: H halfway between the ``ntarget``-th and the next smallest distance of the
+    squared distances ``buf[:m]`` (m > ntarget; reordered here), and that next distance.  Both
+    depend only on the values, not on their order."""
     r_in = math.sqrt(_insertion_select(buf[:m], ntarget - 1))
     # the selection leaves buf partitioned about position ntarget - 1: the next distance is the
     # smallest of the rest
@@ -175,12 +186,46 @@ def _count_mode_h(h, cnt, buf, m, rmax, target, tolerance):
         r2_out = min(r2_out, buf[a])
     r_out = math.sqrt(r2_out)
     if r_out > r_in:
-        h = 0.5 * (r_in + r_out)
-    else:
-        h = r_in * (1.0 + 1e-10) + 1e-300  # degenerate distances: include the tie
-    if h >= rmax:
-        return -1.0, 0
-    return h, _count_below(buf, m, h * h)
+        return 0.5 * (r_in + r_out), r_out
+    return r_in * (1.0 + 1e-10) + 1e-300, r_out  # degenerate distances: include the tie
+
+
+@nb.njit(inline="always", cache=True)
+def count_h_from_group(dim, periodic, box_size, x, i, h_i, reach, slack, r2_rel, mg, group_index, target,
+                       tolerance, cand_x, cand_y, cand_z, buf):
+    """The count-mode H (theory.md §1.4) of particle ``i`` from a pair loop's group candidates,
+    bitwise what :func:`solve_smoothing_lengths` would give it, or -1 when these candidates cannot
+    show that (the solver then takes the particle).
+
+    ``r2_rel[:mg]``: the squared distances of the group's candidates ``group_index[:mg]`` as the
+    loop computed them (relative to a leaf centre), complete below ``reach`` (the group's largest
+    H).  The solver's distances are taken from absolute positions (:func:`nearest_image_distances`),
+    which differ from these by at most ``slack``; so the answer is used only where every particle
+    it depends on lies more than ``slack`` inside ``reach``.  -1 also when i's count with these
+    distances is inside the window after all (the solver decides those)."""
+    if h_i >= reach - slack:
+        return -1.0
+    reach2 = reach * reach
+    n = 0
+    for k in range(mg):  # the candidates known to be complete, with their absolute positions
+        j = group_index[k]
+        cand_x[n] = x[j, 0]
+        cand_y[n] = x[j, 1] if dim > 1 else 0.0
+        cand_z[n] = x[j, 2] if dim > 2 else 0.0
+        n += 1 if r2_rel[k] < reach2 else 0
+    xi1 = x[i, 1] if dim > 1 else 0.0
+    xi2 = x[i, 2] if dim > 2 else 0.0
+    nearest_image_distances(dim, periodic, box_size, x[i, 0], xi1, xi2, cand_x, cand_y, cand_z, n, buf)
+    count = _count_below(buf, n, h_i * h_i)
+    if count >= target - tolerance and count <= target + tolerance:
+        return -1.0
+    ntarget = int(target + 0.5)
+    if n <= ntarget:
+        return -1.0
+    h, r_out = exact_count_h(buf, n, ntarget)
+    if max(h, r_out) >= reach - slack:
+        return -1.0  # a particle beyond the complete candidates could be nearer than r_out
+    return h
 
 
 @nb.njit(inline="always", cache=True)

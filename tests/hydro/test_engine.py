@@ -287,3 +287,80 @@ def test_reorder_permutes_every_field_and_refuses_a_non_permutation():
         particles.reorder(permutation[:-1])
     with pytest.raises(ValueError, match=r"got 1000 indices in \[0, 1000\]"):
         particles.reorder(np.where(permutation == 0, n, permutation))
+
+
+def _evrard_gas(n, seed):
+    from disph.ics.problems import evrard_collapse
+
+    problem = evrard_collapse(n_particles=n)
+    gas = problem.gas
+    rng = np.random.default_rng(seed)
+    gas.velocities[:] = rng.normal(0.0, 0.3, gas.velocities.shape)
+    return gas, problem.gamma
+
+
+def test_density_pass_sets_count_mode_h_bitwise_as_the_solver():
+    """Particles outside the 128 +- 8 window get their H in the density pass where its candidates
+    hold every particle the count depends on (theory.md §1.4): every field is bitwise what the
+    solver and a second density pass give, and the solver sees only the rest (here under a
+    quarter of them: it would take every one without the density pass's solve)."""
+    import disph.hydro.engine as engine
+
+    gas, gamma = _evrard_gas(6000, 8)
+    solver = HydroSolver(HydroConfig(scheme="disph", dim=3, gamma=gamma))
+    solver.compute(gas)
+    rng = np.random.default_rng(9)
+    # supports off by up to 25 % both ways on a random 40 % (as a block step's drifted H)
+    shaken = rng.random(len(gas)) < 0.4
+    gas.smoothing_length[shaken] *= np.exp(rng.uniform(-0.22, 0.22, shaken.sum()))
+    active = rng.random(len(gas)) < 0.7
+    seen = {}
+
+    def counted(label, solve):
+        def wrapper(tree, positions, h, settings, flag=None, *args, **kwargs):
+            seen[label] = seen.get(label, 0) + int(np.count_nonzero(flag))
+            return solve(tree, positions, h, settings, flag, *args, **kwargs)
+        return wrapper
+
+    names = ("smoothing_length", "neighbour_count", "density", "pressure", "div_v", "curl_v", "balsara",
+             "acceleration_hydro", "du_dt", "signal_velocity")
+    results = {}
+    original = engine.solve_smoothing_lengths
+    for label, target in (("in pass", None), ("solver only", 0.0)):
+        copy = gas.copy()
+        other = HydroSolver(HydroConfig(scheme="disph", dim=3, gamma=gamma))
+        if target is not None:  # the density pass's solve switched off
+            other._constants = other._constants._replace(count_target=target)
+        engine.solve_smoothing_lengths = counted(label, original)
+        try:
+            other.compute(copy, active.copy())
+        finally:
+            engine.solve_smoothing_lengths = original
+        order = np.argsort(copy.ids)
+        results[label] = {name: getattr(copy, name)[order] for name in names}
+    for name in names:
+        assert np.array_equal(results["in pass"][name], results["solver only"][name]), name
+    assert seen["solver only"] > 1000  # the shaken active particles outside the window
+    assert seen.get("in pass", 0) < 0.25 * seen["solver only"]
+
+
+def test_limiter_matches_brute_force_in_an_open_box():
+    """min(bin_i, 2 + min_j bin_j) over the pairs r < max(H_i, H_j) of flagged particles, against an
+    O(N^2) scan: the limiter's candidates narrowed per group of particles keep every pair."""
+    gas, gamma = _evrard_gas(4000, 10)
+    solver = HydroSolver(HydroConfig(scheme="disph", dim=3, gamma=gamma))
+    solver.compute(gas)
+    rng = np.random.default_rng(11)
+    bins = np.where(rng.random(len(gas)) < 0.02, 0, rng.integers(3, 12, len(gas)))  # few low bins
+    flag = rng.random(len(gas)) < 0.5
+    limited = solver.limited_bins(gas, bins, 2, flag)
+    x, h = gas.positions, gas.smoothing_length
+    expected = np.empty_like(bins)
+    for lo in range(0, len(gas), 500):  # (500, N) separations at a time
+        rows = slice(lo, min(lo + 500, len(gas)))
+        r = np.sqrt(((x[rows, None, :] - x[None, :, :]) ** 2).sum(-1))
+        pairs = r < np.maximum(h[rows, None], h[None, :])
+        expected[rows] = np.minimum(bins[rows], 2 + np.where(pairs, bins[None, :], 99).min(1))
+    assert np.array_equal(limited[flag], expected[flag])
+    assert np.array_equal(limited[~flag], bins[~flag])
+    assert (limited[flag] < bins[flag]).sum() > 100  # the low bins limit many of the flagged

@@ -46,6 +46,7 @@ from ..neighbours import (
     GROUP_SIZE,
     NeighbourSettings,
     compact_within,
+    count_h_from_group,
     fill_distances,
     group_box,
     leaf_candidates,
@@ -140,7 +141,7 @@ class HydroConstants(NamedTuple):
     switch of the loops), ``gamma``, the conductivity's ``alpha_cond_max`` and ``cond_prefactor``
     and whether it is on (``conductivity``, a run-time switch of the force loop), the viscosity's
     ``beta``, and the scheme's parameters as a tuple of floats
-    (:func:`disph.hydro.schemes.parameters`)."""
+    (:func:`disph.hydro.schemes.parameters`), and the density pass's count-mode solve."""
 
     box_size: np.ndarray
     periodic: bool
@@ -150,6 +151,13 @@ class HydroConstants(NamedTuple):
     conductivity: bool
     beta: float
     scheme: tuple
+    count_target: float
+    """Neighbour-count target of the density pass's own H solve (theory.md §1.4), 0 for none
+    (smoothed neighbour numbers); with ``count_tolerance``, the window."""
+    count_tolerance: float
+    position_slack: float
+    """Bound on the round-off of a distance between the loops' and the solver's coordinates, set
+    at each compute (see :func:`disph.neighbours.count_h_from_group`)."""
 
 
 def neighbour_lists(tree, offsets, nodes, active, rows=None) -> NeighbourLists:
@@ -328,6 +336,7 @@ def _make_density_loop(scheme_key, n_state, kid, dim, use_balsara):
         neighbour_count = arrays.neighbour_count
         box_size, periodic, gamma, params, alpha_cond_max = (constants.box_size, constants.periodic, constants.gamma,
                                                              constants.scheme, constants.alpha_cond_max)
+        target, tolerance, slack = constants.count_target, constants.count_tolerance, constants.position_slack
         rows = lists.rows
         for k in nb.prange(rows.size):  # the leaves holding active particles, spread over the threads
             li = rows[k]
@@ -346,6 +355,10 @@ def _make_density_loop(scheme_key, n_state, kid, dim, use_balsara):
             group_index = np.empty(m, dtype=np.int64)
             pairs = np.empty((_V + 3, m))  # rows written before they are read
             terms = np.empty((_DENSITY_TERMS, m))
+            solve = np.empty((5, m if target > 0.0 else 0))  # the count-mode solve's scratch
+            leaf_reach = -1.0  # the largest H of the leaf's active particles: its candidates' reach
+            for i in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
+                leaf_reach = max(leaf_reach, h[i]) if active[i] else leaf_reach
             for lo in range(node_start[leaf], node_start[leaf] + node_count[leaf], group_size):
                 hi = min(lo + group_size, node_start[leaf] + node_count[leaf])
                 box = group_box(dim, x, centre, h, active, lo, hi)
@@ -363,7 +376,29 @@ def _make_density_loop(scheme_key, n_state, kid, dim, use_balsara):
                     xi2 = x[i, 2] - centre[2]
                     fill_distances(dim, xi0, xi1, xi2, group_x, group_y, group_z, mg, r2_buf)
                     count = compact_within(r2_buf, mg, h_i * h_i, within)
-                    _gather_pairs(dim, xi0, xi1, xi2, r2_buf, within, count, group_x, group_y, group_z, group_index,
+                    near_r2, near_x, near_y, near_z, near_index = r2_buf, group_x, group_y, group_z, group_index
+                    near_count = mg
+                    if target > 0.0 and (count < target - tolerance or count > target + tolerance):
+                        # theory.md §1.4: outside the window, H from the group's candidates, else from
+                        # the leaf's wider ones, where they suffice (bitwise the solver's H; the
+                        # neighbours in the order a later pass would take them); the solver takes the rest
+                        h_new = count_h_from_group(dim, periodic, box_size, x, i, h_i, box[6], slack, r2_buf, mg,
+                                                   group_index, target, tolerance, solve[0], solve[1], solve[2],
+                                                   solve[3])
+                        if h_new < 0.0 and not wide and leaf_reach > box[6]:
+                            fill_distances(dim, xi0, xi1, xi2, rel_x, rel_y, rel_z, m, solve[4])
+                            h_new = count_h_from_group(dim, periodic, box_size, x, i, h_i, leaf_reach, slack,
+                                                       solve[4], m, index, target, tolerance, solve[0], solve[1],
+                                                       solve[2], solve[3])
+                            if h_new > 0.0:
+                                near_r2, near_x, near_y, near_z, near_index = solve[4], rel_x, rel_y, rel_z, index
+                                near_count = m
+                        if h_new > 0.0:
+                            h_i = h_new
+                            h[i] = h_new
+                            hinv = 1.0 / h_i
+                            count = compact_within(near_r2, near_count, h_i * h_i, within)
+                    _gather_pairs(dim, xi0, xi1, xi2, near_r2, within, count, near_x, near_y, near_z, near_index,
                                   mass, u, v, pairs)
                     _density_pair_terms(kid, dim, v[i, 0], v[i, 1], v[i, 2], u[i], hinv, pairs, count, terms)
                     rho_i = 0.0
@@ -714,7 +749,9 @@ class HydroSolver:
         self._constants = HydroConstants(self._box, bool(config.periodic), float(config.gamma),
                                          float(config.conductivity.alpha_max), float(config.conductivity.prefactor),
                                          bool(config.conductivity.enabled), float(config.viscosity.beta),
-                                         schemes.parameters(self.scheme, dict(config.scheme_parameters)))
+                                         schemes.parameters(self.scheme, dict(config.scheme_parameters)),
+                                         float(config.neighbours.target) if config.neighbours.mode == "count" else 0.0,
+                                         float(config.neighbours.tolerance), 0.0)
         self._tree = None  # the kept tree (identity order) and the particle set it was built for
         self._tree_owner = None
         self._density_loop, self._force_loop, self._predict_loop = _loops(
@@ -877,6 +914,11 @@ class HydroSolver:
             smoothing_length_from_tree(tree, cfg.neighbours.target, h, unset)
             solve_smoothing_lengths(tree, gas.positions, h, cfg.neighbours, unset)
         offsets, nodes, rows = self._lists(tree, h, active)
+        # the density pass sets the count-mode H of most particles outside the window itself;
+        # this bounds the round-off between its distances and the solver's (as the solver's own)
+        extent = max(float(np.abs(tree.node_bbox_min[0]).max()), float(np.abs(tree.node_bbox_max[0]).max()),
+                     float(self._box.max()))
+        self._constants = self._constants._replace(position_slack=1e-10 * extent)
         self._run_density(tree, offsets, nodes, gas, active, rows)
         # theory.md §1.4–1.5: only particles whose support misses the neighbour target go
         # through the solver; the density loop above already counted their neighbours.
@@ -976,24 +1018,48 @@ def _limit_leaf(li, dim, periodic, flag, need, leaves, offsets, nodes, node_star
     r2_buf = np.empty(m)
     h2_buf = np.empty(m)
     bin_buf = np.empty(m, dtype=np.int64)
-    for k in range(m):
-        h2_buf[k] = h[index[k]] * h[index[k]]
-        bin_buf[k] = time_bin[index[k]]
-    for i in range(node_start[leaf], node_start[leaf] + node_count[leaf]):
-        if not need[i]:
+    first = node_start[leaf]
+    last = first + node_count[leaf]
+    if wide:  # nearest images per pair (see leaf_candidates), over all the leaf's candidates
+        for k in range(m):
+            h2_buf[k] = h[index[k]] * h[index[k]]
+            bin_buf[k] = time_bin[index[k]]
+        for i in range(first, last):
+            if need[i]:
+                nearest_image_distances(dim, True, box_size, x[i, 0] - centre[0], x[i, 1] - centre[1],
+                                        x[i, 2] - centre[2], rel_x, rel_y, rel_z, m, r2_buf)
+                out[i] = _limited_bin(time_bin[i], h[i] * h[i], r2_buf, h2_buf, bin_buf, m, limit)
+        return
+    # per run of GROUP_SIZE particles, the candidates narrowed to the group's box (exact for pairs
+    # r < max(H_i, H_j): see narrow_candidates); the minimum does not depend on their order
+    keep = np.empty(m, dtype=np.int64)
+    group_x, group_y, group_z = np.empty(m), np.empty(m), np.empty(m)
+    group_index = np.empty(m, dtype=np.int64)
+    for lo in range(first, last, GROUP_SIZE):
+        hi = min(lo + GROUP_SIZE, last)
+        box = group_box(dim, x, centre, h, need, lo, hi)
+        if box[6] < 0.0:
             continue
-        best = time_bin[i]
-        h2_i = h[i] * h[i]
-        if wide:  # nearest images per pair (see leaf_candidates)
-            nearest_image_distances(dim, True, box_size, x[i, 0] - centre[0], x[i, 1] - centre[1],
-                                    x[i, 2] - centre[2], rel_x, rel_y, rel_z, m, r2_buf)
-        else:
-            fill_distances(dim, x[i, 0] - centre[0], x[i, 1] - centre[1], x[i, 2] - centre[2], rel_x, rel_y, rel_z,
-                           m, r2_buf)
-        for k in range(m):  # branch-free minimum over the pairs r < max(H_i, H_j)
-            candidate = bin_buf[k] if r2_buf[k] < max(h2_i, h2_buf[k]) else best
-            best = min(best, candidate)
-        out[i] = min(time_bin[i], best + limit)
+        mg = narrow_candidates(dim, box, h, True, False, box_size, rel_x, rel_y, rel_z, index, m, r2_buf, keep,
+                               group_x, group_y, group_z, group_index)
+        for k in range(mg):
+            h2_buf[k] = h[group_index[k]] * h[group_index[k]]
+            bin_buf[k] = time_bin[group_index[k]]
+        for i in range(lo, hi):
+            if need[i]:
+                fill_distances(dim, x[i, 0] - centre[0], x[i, 1] - centre[1], x[i, 2] - centre[2], group_x, group_y,
+                               group_z, mg, r2_buf)
+                out[i] = _limited_bin(time_bin[i], h[i] * h[i], r2_buf, h2_buf, bin_buf, mg, limit)
+
+
+@nb.njit(inline="always", cache=True)
+def _limited_bin(bin_i, h2_i, r2_buf, h2_buf, bin_buf, m, limit):
+    """min(bin_i, limit + the smallest bin of the pairs r < max(H_i, H_j) among ``m`` candidates)."""
+    best = bin_i
+    for k in range(m):  # branch-free minimum
+        candidate = bin_buf[k] if r2_buf[k] < max(h2_i, h2_buf[k]) else best
+        best = min(best, candidate)
+    return min(bin_i, best + limit)
 
 
 @nb.njit(cache=True, parallel=True)
