@@ -920,8 +920,8 @@ class HydroSolver:
                      float(self._box.max()))
         self._constants = self._constants._replace(position_slack=1e-10 * extent)
         self._run_density(tree, offsets, nodes, gas, active, rows)
-        # theory.md §1.4–1.5: only particles whose support misses the neighbour target go
-        # through the solver; the density loop above already counted their neighbours.
+        # theory.md §1.4–1.5: only particles whose support still misses the neighbour target go
+        # through the solver (in count mode the density loop above settled most of the others).
         unconverged_index = index[~self._converged(gas, index)]
         if unconverged_index.size:
             unconverged = np.zeros(len(gas), dtype=np.bool_)
