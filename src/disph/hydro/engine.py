@@ -481,9 +481,12 @@ def _force_group_table(dim, n_state, use_conductivity, x, h, flag, centre, lo, h
     count = narrow_candidates(dim, box, h, True, wrap, box_size, rel_x, rel_y, rel_z, index, m, scratch, keep,
                               table[_GX], table[_GX + 1], table[_GX + 2], group_index)
     for s in range(count):
+        h_j = h[group_index[s]]
+        table[_GH2, s] = h_j * h_j
+    count = _keep_group_pairs(dim, x, centre, h, flag, lo, hi, table, group_index, count, scratch, keep)
+    for s in range(count):
         j = group_index[s]
         h_j = h[j]
-        table[_GH2, s] = h_j * h_j
         table[_GHINV, s] = 1.0 / h_j
         table[_GHPOW, s] = table[_GHINV, s] ** (dim + 2)
         table[_GMASS, s] = mass[j]
@@ -501,6 +504,39 @@ def _force_group_table(dim, n_state, use_conductivity, x, h, flag, centre, lo, h
         for c in range(n_state):
             table[_GSTATE + c, s] = state[j, c]
     return count
+
+
+@nb.njit(inline="always", cache=True)
+def _keep_group_pairs(dim, x, centre, h, flag, lo, hi, table, group_index, count, hit, keep):
+    """Keep, in their order, the candidates ``table[:, :count]`` (positions and H_j^2; and
+    ``group_index``) that pair with a flagged particle of the group ``lo:hi`` (r < max(H_i, H_j),
+    with the distances the force loop computes, so that no pair is lost); returns their number.
+
+    The group's box widened by its supports holds about twice the candidates that pair with one
+    of its particles (BENCHMARKS.md, "The force pass's group tables cut to the group's pairs"),
+    and the force loop computes the terms of every candidate of the table for each particle."""
+    for s in range(count):
+        hit[s] = 0.0
+    for i in range(lo, hi):
+        if not flag[i]:
+            continue
+        h2_i = h[i] * h[i]
+        fill_distances(dim, x[i, 0] - centre[0], x[i, 1] - centre[1], x[i, 2] - centre[2], table[_GX],
+                       table[_GX + 1], table[_GX + 2], count, table[_GR2])
+        for s in range(count):  # branch-free, vectorisable
+            hit[s] = max(hit[s], 1.0 if table[_GR2, s] < max(h2_i, table[_GH2, s]) else 0.0)
+    kept = 0
+    for s in range(count):
+        keep[kept] = s
+        kept += 1 if hit[s] > 0.0 else 0
+    for t in range(kept):  # in place: keep[t] >= t
+        s = keep[t]
+        table[_GX, t] = table[_GX, s]
+        table[_GX + 1, t] = table[_GX + 1, s]
+        table[_GX + 2, t] = table[_GX + 2, s]
+        table[_GH2, t] = table[_GH2, s]
+        group_index[t] = group_index[s]
+    return kept
 
 
 @nb.njit(inline="always", cache=True)
