@@ -5,7 +5,8 @@ Two loops, both gathers over the leaf interaction lists of :mod:`disph.tree`,
 atomics); the leaves come in the order of :func:`disph.tree.balanced_rows`, so that a block
 step's clustered active particles are shared by every thread.  Each leaf's
 candidates are narrowed once more for each run of ``GROUP_SIZE`` particles
-(:func:`disph.neighbours.narrow_candidates`); the pair arithmetic runs over contiguous
+(:func:`disph.neighbours.narrow_candidates`; the force pass then keeps only the candidates
+that pair with one of the group's particles); the pair arithmetic runs over contiguous
 tables (vectorised) and the sums follow in neighbour order, so the results do not
 depend on the grouping, the thread count or the numba cache state.  Candidates are
 stored at their image nearest to the leaf centre; in a periodic box where a support plus
