@@ -513,9 +513,10 @@ def _keep_group_pairs(dim, x, centre, h, flag, lo, hi, table, group_index, count
     ``group_index``) that pair with a flagged particle of the group ``lo:hi`` (r < max(H_i, H_j),
     with the distances the force loop computes, so that no pair is lost); returns their number.
 
-    The group's box widened by its supports holds about twice the candidates that pair with one
-    of its particles (BENCHMARKS.md, "The force pass's group tables cut to the group's pairs"),
-    and the force loop computes the terms of every candidate of the table for each particle."""
+    The group's box widened by its supports holds 1.4 (Evrard ICs) to 2 times (the collapsed
+    sphere) the candidates that pair with one of its particles (BENCHMARKS.md, "The force
+    pass's group tables cut to the group's pairs"), and the force loop computes the terms of
+    every candidate of the table for each particle."""
     for s in range(count):
         hit[s] = 0.0
     for i in range(lo, hi):
